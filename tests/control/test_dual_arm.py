@@ -63,8 +63,38 @@ def test_colliding_interpolation_is_stopped_by_the_gate():
     pipeline = make_pipeline()
     # The needle is commanded onto the probe (FR3 x = 0.42): the gate stops it short.
     pipeline.submit(Pose(np.array([0.4, 0.0, 0.2]), DOWN), Pose(np.array([0.58, 0.0, 0.2]), DOWN))
+    blocked = 0
     for _ in range(500):
         result = pipeline.tick()
         assert result.d_min >= pipeline.gate.threshold
-    assert result.needle_blocked
-    assert pipeline.gate.blocked_count > 0
+        blocked += result.needle_blocked
+    assert blocked > 0 and pipeline.gate.blocked_count == blocked
+    # Held short of the probe, on its last safe target, until a new command comes.
+    assert result.needle.position[0] == pipeline.needle_queue.goal.position[0]
+    assert np.linalg.norm(result.needle.position - [0.58, 0.0, 0.2]) > 0.01
+
+
+def test_a_blocked_arm_resumes_from_its_held_pose_and_cannot_jump_through():
+    """While the gate holds the needle, its queue must not run ahead: commands that carry
+    it across the probe and out the far side are executed as a continuous path from the
+    held pose, so every executed pair keeps the clearance."""
+    from lerobot_daiss.control import CommandPathConfig
+
+    path = CommandPathConfig(
+        max_linear_speed=0.25, max_angular_speed=1.0, workspace_world=((-2, -2, -2), (2, 2, 2))
+    )
+    down = np.array([0.0, 1.0, 0.0, 0.0])  # tool z pointing down
+    probe = Pose(np.array([0.5, 0.0, 0.2]), down)
+    needle_start = Pose(np.array([0.5, -0.2, 0.2]), down)
+    pipeline = path.build(probe, needle_start, np.eye(4), control_rate_hz=60, command_rate_hz=15)
+    executed = []
+    for y in np.linspace(-0.2, 0.2, 30):  # sweep the needle through the probe and beyond
+        pipeline.submit(probe, Pose(np.array([0.5, y, 0.2]), down))
+        for _ in range(4):
+            executed.append(pipeline.tick())
+    limit = 2 * path.collision_radius + path.collision_clearance
+    assert any(r.needle_blocked for r in executed)
+    assert min(r.d_min for r in executed) >= limit - 1e-9
+    steps = np.diff([r.needle.position for r in executed], axis=0)
+    assert np.linalg.norm(steps, axis=1).max() <= 0.25 / 60 + 1e-9
+    assert executed[-1].needle.position[1] < 0.0  # held on its own side of the probe

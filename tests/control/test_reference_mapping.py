@@ -122,3 +122,17 @@ def test_bad_configuration_is_rejected():
         ReferenceMapping(tracker_to_base=np.diag([1.0, 2.0, 1.0]))
     with pytest.raises(ValueError, match="scale"):
         ReferenceMapping(scale=0.0)
+
+
+def test_leader_for_inverts_target():
+    rng = np.random.default_rng(4)
+    rot = quaternion.to_matrix(random_pose(rng).quat)
+    mapping = ReferenceMapping(rot, scale=0.5)
+    with pytest.raises(NotEngagedError):
+        mapping.leader_for(Pose(np.zeros(3), np.array([1.0, 0, 0, 0])))
+    mapping.engage(random_pose(rng), random_pose(rng))
+    for _ in range(20):
+        leader = random_pose(rng)
+        back = mapping.leader_for(mapping.target(leader))
+        np.testing.assert_allclose(back.position, leader.position, atol=1e-12)
+        assert abs(abs(back.quat @ leader.quat) - 1.0) < 1e-12

@@ -9,7 +9,11 @@ from lerobot_daiss.control.calibration import (
     hand_eye_calibration,
 )
 from lerobot_daiss.control.collision_gate import CollisionGate, GateResult, UnsafeStartError
-from lerobot_daiss.control.dual_arm import DualArmCommandPipeline, SubmitResult
+from lerobot_daiss.control.dual_arm import (
+    CommandPathConfig,
+    DualArmCommandPipeline,
+    SubmitResult,
+)
 from lerobot_daiss.control.limits import (
     FR3_CARTESIAN_LIMITS,
     PANDA_CARTESIAN_LIMITS,
@@ -26,6 +30,7 @@ __all__ = [
     "ChessboardTarget",
     "ClampResult",
     "CollisionGate",
+    "CommandPathConfig",
     "DualArmCommandPipeline",
     "GateResult",
     "NotEngagedError",

@@ -8,12 +8,17 @@ then hold, their last accepted targets.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import NamedTuple
 
+import numpy as np
+
 from lerobot_daiss.control.collision_gate import CollisionGate, GateResult
+from lerobot_daiss.control.limits import FR3_CARTESIAN_LIMITS, PANDA_CARTESIAN_LIMITS
 from lerobot_daiss.control.target_queue import TargetQueue
 from lerobot_daiss.control.workspace import WorkspaceLimits
 from lerobot_daiss.geometry.pose import Pose
+from lerobot_daiss.geometry.transform import check_rigid_transform, invert_transform
 
 
 class SubmitResult(NamedTuple):
@@ -66,5 +71,69 @@ class DualArmCommandPipeline:
         return SubmitResult(probe, needle, probe_clamped, needle_clamped)
 
     def tick(self) -> GateResult:
-        """One control period: interpolate both arms, then gate the pair."""
-        return self.gate.filter(self.probe_queue.step(), self.needle_queue.step())
+        """One control period: interpolate both arms, then gate the pair.
+
+        A blocked arm's queue restarts from the pose it holds, so it resumes from where it
+        is: executed targets move continuously (at most the speed cap per tick) and cannot
+        jump through the other arm once the two queued poses have passed each other.
+        """
+        result = self.gate.filter(self.probe_queue.step(), self.needle_queue.step())
+        if result.probe_blocked:
+            self.probe_queue.reset(result.probe)
+        if result.needle_blocked:
+            self.needle_queue.reset(result.needle)
+        return result
+
+
+@dataclass
+class CommandPathConfig:
+    """Speed caps, workspace box and collision cylinders of the command path (SI units)."""
+
+    max_linear_speed: float = 0.25
+    """Target-queue speed caps (m/s, rad/s), at most Franka's limits."""
+    max_angular_speed: float = 1.0
+    workspace_world: tuple[tuple[float, ...], tuple[float, ...]] = (
+        (0.3, -0.25, 0.02),
+        (0.8, 0.3, 0.45),
+    )
+    """Lower and upper corner of the box (FR3 base frame, m) both tool tips must stay in;
+    the needle arm gets the box around its corners in the Panda base frame."""
+    collision_radius: float = 0.02
+    """Radius r of each tool cylinder (m); commands closer than 2r + clearance are held."""
+    collision_clearance: float = 0.01
+    probe_segment: tuple[tuple[float, ...], ...] = ((0.0, 0.0, -0.02), (0.0, 0.0, -0.2))
+    """Probe cylinder's centre segment in the probe tool-tip frame (m): probe body to hand."""
+    needle_segment: tuple[tuple[float, ...], ...] = ((0.0, 0.0, -0.13), (0.0, 0.0, -0.3))
+    """Needle cylinder's centre segment in the needle tool-tip frame (m): holder to hand."""
+
+    def build(
+        self,
+        probe: Pose,
+        needle: Pose,
+        fr3_T_panda: np.ndarray,
+        control_rate_hz: float,
+        command_rate_hz: float,
+    ) -> DualArmCommandPipeline:
+        """The pipeline holding the measured ``probe`` (FR3 base) and ``needle`` (Panda
+        base) poses, with queues stepped at ``control_rate_hz`` and fed at
+        ``command_rate_hz``."""
+        fr3_T_panda = check_rigid_transform(fr3_T_panda, "fr3_T_panda")
+        dt, command_dt = 1.0 / control_rate_hz, 1.0 / command_rate_hz
+        lower, upper = (np.asarray(v, float) for v in self.workspace_world)
+        corners = np.array(np.meshgrid(*zip(lower, upper, strict=True))).reshape(3, -1).T
+        panda_T_fr3 = invert_transform(fr3_T_panda)
+        in_panda = corners @ panda_T_fr3[:3, :3].T + panda_T_fr3[:3, 3]
+        speeds = (self.max_linear_speed, self.max_angular_speed)
+        return DualArmCommandPipeline(
+            TargetQueue(probe, dt, command_dt, *speeds, FR3_CARTESIAN_LIMITS),
+            TargetQueue(needle, dt, command_dt, *speeds, PANDA_CARTESIAN_LIMITS),
+            WorkspaceLimits(lower, upper),
+            WorkspaceLimits(in_panda.min(axis=0), in_panda.max(axis=0)),
+            CollisionGate(
+                np.asarray(self.probe_segment),
+                np.asarray(self.needle_segment),
+                self.collision_radius,
+                self.collision_clearance,
+                fr3_T_panda,
+            ),
+        )

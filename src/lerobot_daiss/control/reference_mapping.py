@@ -69,3 +69,20 @@ class ReferenceMapping:
         )
         quat = quaternion.multiply(self._q_rot, quaternion.multiply(leader.quat, self._q_right))
         return Pose(position, quat / np.linalg.norm(quat))
+
+    def leader_for(self, follower: Pose) -> Pose:
+        """The leader pose (tracker frame) that `target` maps to ``follower``: the inverse
+        mapping, for emulating an operator who wants the follower at a pose."""
+        if self._leader0 is None:
+            raise NotEngagedError("the mapping is not engaged: call engage() first")
+        follower = Pose.checked(*follower, name="follower")
+        position = (
+            self._leader0.position
+            + self._rot.T @ (follower.position - self._follower0.position) / self._scale
+        )
+        # Invert q = a ⊗ q_L ⊗ r: q_L = a* ⊗ q ⊗ r*.
+        quat = quaternion.multiply(
+            quaternion.conjugate(self._q_rot),
+            quaternion.multiply(follower.quat, quaternion.conjugate(self._q_right)),
+        )
+        return Pose(position, quat / np.linalg.norm(quat))
