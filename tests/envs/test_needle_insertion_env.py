@@ -97,7 +97,7 @@ def test_blank_ultrasound_only_hides_the_image_from_the_policy():
     env = gym.make(ENV_ID, episode_length=5, blank_ultrasound=True, disable_env_checker=True)
     obs, _ = env.reset(seed=1)
     assert obs["pixels"]["ultrasound"].max() == 0
-    assert env.unwrapped.sim.tracker is not None
+    assert env.unwrapped.sim.monitor is not None
     env.close()
 
 

@@ -21,22 +21,16 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lerobot_daiss import features
-from lerobot_daiss.control import (
-    FR3_CARTESIAN_LIMITS,
-    PANDA_CARTESIAN_LIMITS,
-    CollisionGate,
-    DualArmCommandPipeline,
-    TargetQueue,
-    WorkspaceLimits,
-)
-from lerobot_daiss.geometry import Pose, invert_transform, quaternion
-from lerobot_daiss.phases import Phase, PhaseTracker, PhaseTrackerConfig
-from lerobot_daiss.planning import NeedlePlan, NeedlePlanner, PlannerConfig
+from lerobot_daiss.control import CommandPathConfig, DualArmCommandPipeline
+from lerobot_daiss.geometry import Pose, check_rigid_transform, quaternion
+from lerobot_daiss.phases import Phase, PhaseTrackerConfig
+from lerobot_daiss.planning import NeedlePlan, PlannerConfig
+from lerobot_daiss.procedure_monitor import ProcedureMonitor
 from lerobot_daiss.sim.cartesian_controller import CartesianController
 from lerobot_daiss.sim.phantom import PhantomSpec
 from lerobot_daiss.sim.scene import CAMERA_NAMES, DaissScene
 from lerobot_daiss.sim.ultrasound import UltrasoundSimulator
-from lerobot_daiss.ultrasound_features import UltrasoundFeatures, extract_features
+from lerobot_daiss.ultrasound_features import UltrasoundFeatures
 
 MAX_SEED = 2**32 - 1
 
@@ -85,6 +79,18 @@ class SimulationConfig:
             if int(getattr(self, name)) < 16:
                 raise ValueError(f"{name} must be at least 16 pixels, got {getattr(self, name)}")
 
+    def command_path(self) -> CommandPathConfig:
+        """The command path's settings (speed caps, workspace, collision cylinders)."""
+        return CommandPathConfig(
+            self.max_linear_speed,
+            self.max_angular_speed,
+            self.workspace_world,
+            self.collision_radius,
+            self.collision_clearance,
+            self.probe_segment,
+            self.needle_segment,
+        )
+
     @property
     def ticks_per_step(self) -> int:
         return round(self.control_rate_hz / self.policy_rate_hz)
@@ -118,8 +124,10 @@ class DaissSimulation:
         c = self.config
         self.scene = DaissScene()
         self.controller = CartesianController(self.scene, c.control_rate_hz)
-        self.tracker = PhaseTracker(c.tracker)
         self.fr3_T_panda = self.scene.fr3_T_panda()
+        """Base-to-base transform the control path and the monitor use: the scene's true
+        one unless `use_calibration` set a measured one."""
+        self._calibrated_fr3_T_panda: np.ndarray | None = None
         model = self.scene.model
         self._arm_of_geom = [
             model.body(int(model.geom_bodyid[g])).name.split("/")[0] for g in range(model.ngeom)
@@ -127,7 +135,8 @@ class DaissSimulation:
         self.phantom = PhantomSpec()
         self.ultrasound: UltrasoundSimulator | None = None
         self.pipeline: DualArmCommandPipeline | None = None
-        self.planner: NeedlePlanner | None = None
+        self.monitor: ProcedureMonitor | None = None
+        """Phase tracker and planner; made at the first reset (it needs the image size)."""
         self.time_s = 0.0
         self.collisions = 0
         """Policy steps of this episode that ended with the two arms in physical contact."""
@@ -142,7 +151,10 @@ class DaissSimulation:
         self.phantom = PhantomSpec.sample(rng)
         self.scene.reset(seed)
         self.controller.reset()
-        self.fr3_T_panda = self.scene.fr3_T_panda()
+        if self._calibrated_fr3_T_panda is None:
+            self.fr3_T_panda = self.scene.fr3_T_panda()
+        else:
+            self.fr3_T_panda = self._calibrated_fr3_T_panda
         self.ultrasound = UltrasoundSimulator(
             self.phantom, c.ultrasound_height, c.ultrasound_width, seed=seed
         )
@@ -151,44 +163,26 @@ class DaissSimulation:
         direction /= np.linalg.norm(direction)
         prior_phantom = self.phantom.target_centre + rng.uniform(*c.prior_error_m) * direction
         prior = world_T_phantom[:3, :3] @ prior_phantom + world_T_phantom[:3, 3]
-        surface_height = float(world_T_phantom[2, 3])
-        if self.planner is None:
-            self.planner = NeedlePlanner(prior, surface_height, c.planner)
-        else:
-            self.planner.reset(prior, surface_height)
+        if self.monitor is None:
+            self.monitor = ProcedureMonitor(self.ultrasound.geometry, c.tracker, c.planner)
+        self.monitor.reset(prior, float(world_T_phantom[2, 3]), self.fr3_T_panda)
         probe, needle = self.measured_tool_poses()
         self.pipeline = self._make_pipeline(probe, needle)
-        self.tracker.reset()
         self.time_s = 0.0
         self.collisions = 0
         return self.observe()
 
+    def use_calibration(self, fr3_T_panda: np.ndarray | None) -> None:
+        """From the next `reset` on, gate and observe with a calibrated ``fr3_T_panda``
+        (4×4) instead of the scene's true transform; None goes back to the truth."""
+        if fr3_T_panda is not None:
+            fr3_T_panda = check_rigid_transform(fr3_T_panda, "fr3_T_panda")
+        self._calibrated_fr3_T_panda = fr3_T_panda
+
     def _make_pipeline(self, probe: Pose, needle: Pose) -> DualArmCommandPipeline:
         c = self.config
-        dt, command_dt = 1.0 / c.control_rate_hz, 1.0 / c.policy_rate_hz
-
-        def queue(start, ceiling):
-            return TargetQueue(
-                start, dt, command_dt, c.max_linear_speed, c.max_angular_speed, ceiling
-            )
-
-        lower, upper = (np.asarray(v, float) for v in c.workspace_world)
-        corners = np.array(np.meshgrid(*zip(lower, upper, strict=True))).reshape(3, -1).T
-        panda_T_fr3 = invert_transform(self.fr3_T_panda)
-        in_panda = corners @ panda_T_fr3[:3, :3].T + panda_T_fr3[:3, 3]
-        gate = CollisionGate(
-            np.asarray(c.probe_segment),
-            np.asarray(c.needle_segment),
-            c.collision_radius,
-            c.collision_clearance,
-            self.fr3_T_panda,
-        )
-        return DualArmCommandPipeline(
-            queue(probe, FR3_CARTESIAN_LIMITS),
-            queue(needle, PANDA_CARTESIAN_LIMITS),
-            WorkspaceLimits(lower, upper),
-            WorkspaceLimits(in_panda.min(axis=0), in_panda.max(axis=0)),
-            gate,
+        return c.command_path().build(
+            probe, needle, self.fr3_T_panda, c.control_rate_hz, c.policy_rate_hz
         )
 
     # -- acting -------------------------------------------------------------------------
@@ -239,11 +233,7 @@ class DaissSimulation:
     def needle_in_fr3(self, needle: Pose) -> Pose:
         """A needle pose in the Panda base frame expressed in the FR3 base frame, through
         the base-to-base transform (in sim the calibration is exact)."""
-        rot = self.fr3_T_panda[:3, :3]
-        return Pose(
-            rot @ needle.position + self.fr3_T_panda[:3, 3],
-            quaternion.from_matrix(rot @ quaternion.to_matrix(needle.quat)),
-        )
+        return self.monitor.needle_in_fr3(needle)
 
     def render_ultrasound(self) -> np.ndarray:
         """B-mode image ``uint8 (H, W)`` under the probe, dark without contact."""
@@ -261,19 +251,14 @@ class DaissSimulation:
         }
         b_mode = self.render_ultrasound()
         images["ultrasound"] = np.repeat(b_mode[:, :, None], 3, axis=2)
-        us = extract_features(b_mode, self.ultrasound.geometry)
         probe, needle = self.measured_tool_poses()
-        plan = self.planner.observe(probe, us.contact.in_contact, us.target)
-        phase = self.tracker.update(
-            us, probe, self.needle_in_fr3(needle), plan.entry, 1.0 / c.policy_rate_hz
-        )
-        state = features.state_vector(
-            probe.as_vector(),
-            needle.as_vector(),
+        state, phase, plan, us = self.monitor.update(
+            b_mode,
+            probe,
+            needle,
             self.scene.joint_positions("probe"),
             self.scene.joint_positions("needle"),
-            phase,
-            plan.as_vector(),
+            1.0 / c.policy_rate_hz,
         )
         return Observation(images, state, phase, plan, us)
 

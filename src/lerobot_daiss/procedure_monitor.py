@@ -1,0 +1,100 @@
+"""From one frame of measurements to the state vector, with the live phase and plan.
+
+The simulation and the real Robot observe the procedure the same way: the B-mode image
+gives contact, the target and the needle (`extract_features`); the needle planner turns
+target sightings and the probe pose into the plan; the phase tracker decides the phase
+from those observations and the measured tool poses. `ProcedureMonitor` is that one
+definition, so the gym env, the Robot's ``sim`` backend and its ``franka`` backend produce
+identical ``observation.state`` vectors for identical measurements.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from lerobot_daiss import features
+from lerobot_daiss.geometry import Pose, check_rigid_transform, quaternion
+from lerobot_daiss.phases import Phase, PhaseTracker, PhaseTrackerConfig
+from lerobot_daiss.planning import NeedlePlan, NeedlePlanner, PlannerConfig
+from lerobot_daiss.ultrasound_features import (
+    ImagingGeometry,
+    UltrasoundFeatures,
+    extract_features,
+)
+
+
+class ProcedureState(NamedTuple):
+    """What the monitor concluded from one frame."""
+
+    state: np.ndarray
+    """``observation.state`` (float32, `features.state_names` order)."""
+    phase: Phase
+    plan: NeedlePlan
+    ultrasound: UltrasoundFeatures
+
+
+class ProcedureMonitor:
+    """Phase tracker + needle planner over one episode; `update` once per frame."""
+
+    def __init__(
+        self,
+        imaging: ImagingGeometry,
+        tracker: PhaseTrackerConfig | None = None,
+        planner: PlannerConfig | None = None,
+    ):
+        self.imaging = imaging
+        self.tracker = PhaseTracker(tracker)
+        self._planner_config = planner or PlannerConfig()
+        self.planner: NeedlePlanner | None = None
+        self._fr3_T_panda = np.eye(4)
+
+    def reset(self, prior_target, surface_height: float, fr3_T_panda: np.ndarray) -> None:
+        """Start an episode.
+
+        ``prior_target``: pre-operative target estimate (FR3 base, m); ``surface_height``:
+        prior height of the phantom surface (FR3 base z, m); ``fr3_T_panda``: the
+        base-to-base calibration (4×4), used to see the needle in the FR3 frame.
+        """
+        self._fr3_T_panda = check_rigid_transform(fr3_T_panda, "fr3_T_panda")
+        if self.planner is None:
+            self.planner = NeedlePlanner(prior_target, surface_height, self._planner_config)
+        else:
+            self.planner.reset(prior_target, surface_height)
+        self.tracker.reset()
+
+    def needle_in_fr3(self, needle: Pose) -> Pose:
+        """A pose in the Panda base frame expressed in the FR3 base frame."""
+        rot = self._fr3_T_panda[:3, :3]
+        return Pose(
+            rot @ needle.position + self._fr3_T_panda[:3, 3],
+            quaternion.from_matrix(rot @ quaternion.to_matrix(needle.quat)),
+        )
+
+    def update(
+        self,
+        b_mode: np.ndarray,
+        probe: Pose,
+        needle: Pose,
+        probe_joints: np.ndarray,
+        needle_joints: np.ndarray,
+        dt: float,
+    ) -> ProcedureState:
+        """One frame: the B-mode image ``uint8 (H, W)``, the measured tool-tip poses (each in
+        its arm's base frame), the joint positions (rad) and the time since the last frame
+        (s)."""
+        if self.planner is None:
+            raise RuntimeError("ProcedureMonitor.update before reset()")
+        us = extract_features(b_mode, self.imaging)
+        plan = self.planner.observe(probe, us.contact.in_contact, us.target)
+        phase = self.tracker.update(us, probe, self.needle_in_fr3(needle), plan.entry, dt)
+        state = features.state_vector(
+            probe.as_vector(),
+            needle.as_vector(),
+            probe_joints,
+            needle_joints,
+            phase,
+            plan.as_vector(),
+        )
+        return ProcedureState(state, phase, plan, us)
