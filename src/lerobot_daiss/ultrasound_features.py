@@ -229,6 +229,13 @@ _OPENING_RADIUS = 0.5e-3
 """Opening of the dark mask (m): cuts thin bridges between a lesion and dark speckle."""
 _SURROUND_WIDTH = 1.0e-3
 """Width (m) of the ring around a blob whose grey level the blob must contrast with."""
+_SHADOW_MARGIN = 1.0e-3
+"""Margin (m) around a needle's line and shadow within which target blobs are not trusted."""
+_MAX_SHADOWED_SHARE = 0.25
+"""Largest share of a target blob's pixels that may lie on the needle or in its shadow."""
+_LEVEL_SMOOTHING = 0.5e-3
+"""Gaussian smoothing (m) of the image from which the tissue level and the no-signal
+mask are taken."""
 _TISSUE_FLOOR = 20.0
 """Grey level below which a smoothed pixel counts as no signal (shadow, fluid, outside)."""
 TARGET_NOT_VISIBLE = TargetDetection(False, 0.0, _NAN_PAIR, _NAN_PAIR, float("nan"))
@@ -266,41 +273,66 @@ def detect_target(
     max_radius: float = 7.0e-3,
     dark_fraction: float = 0.75,
     anechoic_fraction: float = 0.15,
-    smoothing: float = 0.5e-3,
+    null_level: float = 0.25,
+    max_null_share: float = 0.5,
+    smoothing: float = 0.35e-3,
+    speckle_cell: float = 0.6e-6,
+    contrast_floor: float = 0.25,
+    contrast_per_cell: float = 0.6,
+    needle: NeedleDetection | None = None,
 ) -> TargetDetection:
     """Find the hypoechoic target: a round blob, darker than the tissue but not anechoic.
 
-    The image is smoothed (Gaussian, ``smoothing`` metres) to suppress speckle and divided
-    by the tissue's median grey level at each depth (TGC and attenuation vary with depth).
-    Pixels below ``dark_fraction``, after a morphological opening, form candidate blobs
-    (connected components) with an equivalent radius in [``min_radius``, ``max_radius``].
-    Dropped are blobs touching the image border (cut off: their centroid would be biased)
-    and blobs whose core is mostly (3/4) below ``anechoic_fraction`` in the raw image:
-    speckle-free fluid (a vessel) or shadow, not a lesion. A blob's confidence is its
-    darkness (its mean below ``dark_fraction`` and below the ring of tissue around it)
-    times its roundness (axis ratio in metres); the most confident blob wins, visible if
-    its confidence is ≥ 0.5.
-    Its radius is where the radial grey profile around the centroid climbs halfway back to
-    the tissue level: the dark interior, so a bright rim is not included.
+    The image is divided by the tissue's median grey level at each depth (TGC and
+    attenuation vary with depth). For the segmentation this relative image is limited to
+    [``null_level``, 1] and smoothed (Gaussian, ``smoothing`` metres): a bright capsule or
+    specular echo next to a small lesion then cannot bleed into it, nor a few speckle nulls
+    (near-black pixels of fully developed speckle) make tissue look dark. Pixels below
+    ``dark_fraction``, after a morphological opening, form candidate blobs (connected
+    components) with an equivalent radius in [``min_radius``, ``max_radius``].
+    Dropped are blobs touching the image border (cut off: their centroid would be biased),
+    blobs whose core is mostly (3/4) below ``anechoic_fraction`` in the raw image
+    (speckle-free fluid, a vessel, or shadow), and blobs with more than ``max_null_share``
+    of their pixels below ``null_level`` (a cluster of speckle nulls: a lesion's weak
+    scatterers keep most of its pixels grey).
+    A blob's confidence is its darkness times its roundness (axis ratio in metres). The
+    darkness needs the blob's mean below ``dark_fraction`` and its contrast (the raw mean of
+    the 1 mm ring around it minus the blob's limited mean) above a scale-adaptive floor,
+    ``contrast_floor + contrast_per_cell / sqrt(n)``, with ``n`` the number of speckle
+    cells (``speckle_cell`` m² each) the blob covers: a small blob averages few
+    independent speckle cells, so it must stand out more to count as a lesion.
+    With a visible ``needle`` (`detect_needle` on the same image), blobs lying mostly (over
+    a quarter of their pixels) on the needle's line or in its acoustic shadow (the beam
+    lines below it) are dropped too: there a dark patch is the shadow, not tissue.
+    The most confident blob wins, visible if its confidence is ≥ 0.5. Its radius is where
+    the radial grey profile around the centroid climbs halfway back to the tissue level:
+    the dark interior, so a bright rim is not included.
     """
     image = geometry.check_image(image)
     smooth = cv2.GaussianBlur(
         image.astype(np.float32),
         (0, 0),
-        sigmaX=smoothing / geometry.col_spacing,
-        sigmaY=smoothing / geometry.row_spacing,
+        sigmaX=_LEVEL_SMOOTHING / geometry.col_spacing,
+        sigmaY=_LEVEL_SMOOTHING / geometry.row_spacing,
     )
     tissue = smooth > _TISSUE_FLOOR
     if np.count_nonzero(tissue) < smooth.size // 10:
         return TARGET_NOT_VISIBLE
     tissue_level = _tissue_level_by_depth(smooth, tissue, geometry)
-    relative_image = smooth / tissue_level
-    raw_relative = image / tissue_level
+    raw_relative = (image / tissue_level).astype(np.float32)
+    limited = np.clip(raw_relative, null_level, 1.0)
+    relative_image = cv2.GaussianBlur(
+        limited,
+        (0, 0),
+        sigmaX=smoothing / geometry.col_spacing,
+        sigmaY=smoothing / geometry.row_spacing,
+    )
     opening = _ellipse_kernel(geometry, _OPENING_RADIUS)
     dark = cv2.morphologyEx(
         (relative_image < dark_fraction).astype(np.uint8), cv2.MORPH_OPEN, opening
     )
     count, labels, stats, centroids = cv2.connectedComponentsWithStats(dark, connectivity=8)
+    shadowed = None if needle is None else needle_shadow_mask(needle, geometry)
 
     pixel_area = geometry.row_spacing * geometry.col_spacing
     min_area, max_area = np.pi * min_radius**2 / pixel_area, np.pi * max_radius**2 / pixel_area
@@ -317,14 +349,20 @@ def detect_target(
             continue
         box = _padded_box(stats[index], pad, geometry.shape)
         mask = labels[box] == index
-        if _is_anechoic(raw_relative[box], mask, opening, anechoic_fraction):
+        raw = raw_relative[box]
+        if _is_anechoic(raw, mask, opening, anechoic_fraction):
+            continue
+        if np.mean(raw[mask] < null_level) > max_null_share:
+            continue
+        if shadowed is not None and np.mean(shadowed[box][mask]) > _MAX_SHADOWED_SHARE:
             continue
         relative = float(relative_image[box][mask].mean())
         surround = cv2.dilate(mask.astype(np.uint8), ring_kernel) > 0
         surround &= ~mask
-        contrast = float(relative_image[box][surround].mean()) - relative
+        contrast = float(raw[surround].mean()) - float(limited[box][mask].mean())
+        required = contrast_floor + contrast_per_cell / np.sqrt(area * pixel_area / speckle_cell)
         darkness = np.clip((dark_fraction - 0.05 - relative) / 0.1, 0.0, 1.0)
-        darkness *= np.clip((contrast - 0.25) / 0.15, 0.0, 1.0)
+        darkness *= np.clip((contrast - required) / 0.1 + 1.0, 0.0, 1.0)
         rows, cols = np.nonzero(mask)
         points = np.stack([cols * geometry.col_spacing, rows * geometry.row_spacing])
         eigenvalues = np.linalg.eigvalsh(np.cov(points) + np.eye(2) * pixel_area / 12)
@@ -345,6 +383,33 @@ def detect_target(
         centroid=(float(lateral), float(depth)),
         radius=radius,
     )
+
+
+def needle_shadow_mask(
+    needle: NeedleDetection, geometry: ImagingGeometry, margin: float = _SHADOW_MARGIN
+) -> np.ndarray:
+    """Pixels (bool, (H, W)) on a detected needle's line or in its acoustic shadow.
+
+    The line runs from the tip back ``needle.length`` along ``needle.angle``; the shadow is
+    every pixel below it in the beam lines (columns) it crosses. ``margin`` (m) widens
+    both, for the point-spread function and the needle's width. All False if the needle
+    is not visible.
+    """
+    if not needle.visible:
+        return np.zeros(geometry.shape, bool)
+    tip = np.asarray(needle.tip)
+    shallow = tip - needle.length * np.array([np.cos(needle.angle), np.sin(needle.angle)])
+    laterals, depths = geometry.laterals(), geometry.depths()
+    span = (laterals >= min(tip[0], shallow[0]) - margin) & (
+        laterals <= max(tip[0], shallow[0]) + margin
+    )
+    if abs(tip[0] - shallow[0]) > 1e-9:
+        slope = (tip[1] - shallow[1]) / (tip[0] - shallow[0])
+        lateral = np.clip(laterals, min(tip[0], shallow[0]), max(tip[0], shallow[0]))
+        line_depth = shallow[1] + slope * (lateral - shallow[0])
+    else:  # a vertical needle: its shallow end starts the shadow
+        line_depth = np.full(laterals.shape, min(tip[1], shallow[1]))
+    return span[None, :] & (depths[:, None] >= line_depth[None, :] - margin)
 
 
 def _is_anechoic(
@@ -402,8 +467,9 @@ def _edge_radius(
     centre_px: tuple[float, float],
     max_radius: float,
 ) -> float:
-    """Radius (m) where the mean relative grey level on rings around ``centre_px`` first
-    climbs halfway from the centre's level back to the tissue level (1)."""
+    """Radius (m) where the mean relative grey level on rings (0.25 mm wide) around
+    ``centre_px`` first climbs halfway from the centre's level back to the tissue level
+    (1), interpolated linearly between the ring centres."""
     ring_width = 0.25e-3
     row, col = centre_px
     lateral, depth = geometry.pixel_to_image(row, col)
@@ -422,7 +488,15 @@ def _edge_radius(
     radii = (np.nonzero(counts)[0] + 0.5) * ring_width
     halfway = (profile[0] + 1.0) / 2
     above = np.nonzero(profile >= halfway)[0]
-    return float(radii[above[0]]) if above.size else float("nan")
+    if not above.size:
+        return float("nan")
+    first = above[0]
+    if first == 0:
+        return float(radii[0])
+    # linear interpolation of the crossing between the last ring below and the first above
+    inside, outside = profile[first - 1], profile[first]
+    fraction = (halfway - inside) / (outside - inside)
+    return float(radii[first - 1] + fraction * (radii[first] - radii[first - 1]))
 
 
 def detect_needle(
@@ -513,10 +587,10 @@ def _fit_line(points: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
 
 
 def extract_features(image: np.ndarray, geometry: ImagingGeometry) -> UltrasoundFeatures:
-    """Contact, target and needle of one frame, with default detector settings."""
+    """Contact, target and needle of one frame, with default detector settings; the target
+    detector is given the needle, so its line and shadow are not taken for the lesion."""
     contact = detect_contact(image, geometry)
     if not contact.in_contact:
         return UltrasoundFeatures(contact, TARGET_NOT_VISIBLE, NEEDLE_NOT_VISIBLE)
-    return UltrasoundFeatures(
-        contact, detect_target(image, geometry), detect_needle(image, geometry)
-    )
+    needle = detect_needle(image, geometry)
+    return UltrasoundFeatures(contact, detect_target(image, geometry, needle=needle), needle)

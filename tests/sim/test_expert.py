@@ -1,14 +1,28 @@
 """The scripted clinician: completes episodes from observations, seeded and reproducible."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
+from lerobot_daiss.geometry import quaternion
 from lerobot_daiss.phases import Phase
-from lerobot_daiss.sim.expert import ScriptedClinician, nominal_fr3_T_panda
+from lerobot_daiss.sim.expert import (
+    ClinicianConfig,
+    ScriptedClinician,
+    lesion_at_plan,
+    lesion_cluster,
+    needle_plane_offset,
+    nominal_fr3_T_panda,
+)
 from lerobot_daiss.sim.expert_eval import run_episode, summarize
+from lerobot_daiss.sim.phantom import PhantomSpec
 from lerobot_daiss.sim.simulation import DaissSimulation, SimulationConfig
+from lerobot_daiss.ultrasound_features import TargetDetection, image_point_to_frame
 
-SUCCESS_SEEDS = (4, 13)
+SMALL_LESION_SEED = 22
+"""A 4.5 mm lesion: the final view beside the needle must cut it near its centre."""
+SUCCESS_SEEDS = (4, 13, SMALL_LESION_SEED)
 
 
 @pytest.fixture(scope="module")
@@ -70,3 +84,53 @@ def test_same_seed_gives_identical_actions(sim):
 def test_different_seeds_give_different_actions(sim):
     first, second = _actions(sim, 4, 4, 90), _actions(sim, 4, 5, 90)
     assert np.abs(first - second).max() > 1e-4
+
+
+def test_small_lesion_seed_has_a_small_lesion():
+    assert PhantomSpec.from_seed(SMALL_LESION_SEED).lesion.radius < 0.0023
+
+
+def test_needle_plane_offset_keeps_a_final_view_of_the_lesion():
+    c = ClinicianConfig()
+    radii = np.linspace(0.0005, 0.005, 50)
+    offsets = np.array([needle_plane_offset(r, c) for r in radii])
+    assert np.all(np.diff(offsets) <= 1e-12)  # a larger lesion never needs more offset
+    assert offsets[0] == pytest.approx(c.needle_clearance - c.min_view_offset)
+    assert offsets[-1] == 0.0  # a large lesion: needle in plane, the full shift is fine
+    view = c.needle_clearance - offsets  # final plane offset from the lesion centre
+    section = np.sqrt(np.maximum((radii + c.radius_bias) ** 2 - view**2, 0.0))
+    between = (offsets > 0) & (offsets < offsets[0])
+    assert between.any()
+    np.testing.assert_allclose(section[between], c.final_view_radius, rtol=1e-9)
+    assert np.all(section[offsets == 0.0] >= c.final_view_radius)
+
+
+def test_lesion_counts_only_where_the_plan_puts_it(sim):
+    obs = sim.reset(4)
+    probe_p, probe_q = obs.state[0:3].astype(float), obs.state[3:7].astype(float)
+    rot = quaternion.to_matrix(probe_q / np.linalg.norm(probe_q))
+    lateral, depth = 0.002, 0.03
+    plan = replace(obs.plan, target=image_point_to_frame(lateral, depth, rot, probe_p))
+    contact = replace(obs.ultrasound.contact, in_contact=True)
+
+    def seen_at(detected_lateral):
+        target = TargetDetection(True, 1.0, (0.0, 0.0), (detected_lateral, depth), 0.002)
+        us = replace(obs.ultrasound, contact=contact, target=target)
+        return lesion_at_plan(replace(obs, plan=plan, ultrasound=us), 0.0025)
+
+    assert seen_at(lateral + 0.001)
+    assert not seen_at(lateral + 0.005)
+
+
+def test_lesion_cluster_is_the_structure_seen_over_a_range_of_elevations():
+    c = ClinicianConfig()
+    elevations = np.linspace(-0.002, 0.002, 9)
+    lesion = [(e, 0.002, -0.001 + 1e-4 * i, 0.03) for i, e in enumerate(elevations)]
+    speckle = [(-0.009 + 1e-4 * i, 0.0007, 0.006, 0.025) for i in range(3)]  # a patch
+    speckle.append((0.006, 0.0007, 0.007, 0.026))  # another patch, at the same image spot
+    sightings = speckle + lesion
+    cluster = lesion_cluster(sightings, c)
+    assert cluster is not None
+    np.testing.assert_array_equal(cluster, [False] * len(speckle) + [True] * len(lesion))
+    assert lesion_cluster(speckle, c) is None  # a patch alone is not taken for the lesion
+    assert lesion_cluster([], c) is None

@@ -17,8 +17,10 @@ interventionalist working together. It never reads simulator ground truth. Steps
    the proprioceptive tip against the plan), stop. The probe holds the view meanwhile.
    A needle tip inside the lesion hides the lesion from the image, so the sonographer then
    shifts the probe in elevation just far enough to clear the needle from the slice and
-   holds there with the lesion in view. For a small lesion the needle line is kept
-   ``needle_plane_offset`` off the imaging plane, so that this shift stays small.
+   holds there until the lesion shows where the plan puts it. For a lesion too small to
+   still show well that far off its centre, the needle line is kept off the imaging plane
+   (by up to ``needle_clearance - min_view_offset``, see `needle_plane_offset`), so that
+   this shift stays small.
 
 Human-like variation from the seed: per-episode speed factors, a low-pass filtered tremor
 (~0.1–0.2 mm) on both tools, and short hesitation pauses between steps.
@@ -38,7 +40,7 @@ import numpy as np
 from lerobot_daiss.geometry import invert_transform, make_transform, quaternion, slerp
 from lerobot_daiss.phases import Phase
 from lerobot_daiss.sim.simulation import Observation
-from lerobot_daiss.ultrasound_features import image_point_to_frame
+from lerobot_daiss.ultrasound_features import frame_point_to_image, image_point_to_frame
 
 
 def nominal_fr3_T_panda() -> np.ndarray:
@@ -68,8 +70,22 @@ class ClinicianConfig:
     """Indentation (m) past the first contact frame."""
     sweep_half_range: float = 0.015
     sweep_speed: float = 0.006
+    sweep_slow_speed: float = 0.0025
+    """Sweep speed (m/s) once the lesion has been seen: more views of its cross-sections."""
     sweep_past: float = 0.003
     """Sweep this far (m) past the last sighting before stopping."""
+    cluster_distance: float = 0.003
+    """Sightings closer than this (m, laterally and in depth in the image) are taken for
+    the same structure."""
+    min_sighting_extent: float = 0.001
+    """Elevation range (m) over which a structure must show to be taken for the lesion."""
+    min_sightings: int = 3
+    """Sightings a structure needs to be taken for the lesion."""
+    sighting_gap: float = 0.0015
+    """Largest elevation gap (m) between sightings of one structure."""
+    hold_timeout_s: float = 5.0
+    """Time (s) holding the view without the tracker moving on after which the scan
+    restarts, wider."""
     search_window: float = 0.012
     """Lesion sightings farther than this (m, laterally or in depth) from where the
     pre-operative prior puts it are taken for other structures and ignored."""
@@ -88,6 +104,9 @@ class ClinicianConfig:
     approach_gap: float = 0.001
     """Needle tip stops this far (m) before the entry point, waiting for phase 3."""
     insert_speed: float = 0.006
+    max_insert_lead: float = 0.0008
+    """Farthest (m) the needle command may run ahead of the measured tip along the
+    insertion direction (enough to push through the tissue's friction)."""
     stop_tolerance: float = 0.0002
     """Remaining distance (m) to the target at which the insertion counts as done."""
     speed_factor_range: tuple[float, float] = (0.8, 1.25)
@@ -98,24 +117,95 @@ class ClinicianConfig:
     pause_probability: float = 0.3
     """Chance of a hesitation pause at each step boundary."""
     pause_range: tuple[float, float] = (0.2, 0.6)
-    small_lesion_radius: float = 0.0018
-    """Largest imaged cross-section radius (m, dark interior) below which a lesion counts
-    as small."""
-    needle_plane_offset: float = 0.0006
-    """For a small lesion the needle line is kept this far (m) off the imaging plane (on
-    the probe's −y side): the needle tip inside the lesion hides it from the image, and a
-    small probe shift after the insertion then clears the needle from the slice while the
-    plane still cuts the lesion near its centre."""
+    radius_bias: float = 0.00065
+    """How far (m) the image-measured radius (the dark interior's half-way edge, which the
+    point-spread function and the capsule's echoes narrow) falls short of the lesion's
+    cross-section radius."""
+    final_view_radius: float = 0.0019
+    """Lesion cross-section radius (m) the final view (beside the inserted needle) should
+    keep: a smaller disc is too few speckle cells to tell from the tissue reliably."""
+    min_view_offset: float = 0.0005
+    """Smallest final offset (m) of the imaging plane from the lesion centre; the needle
+    line is then kept ``needle_clearance - min_view_offset`` off the plane at most."""
     needle_clearance: float = 0.0015
     """Needle distance from the imaging plane (m) at which it leaves the image (half the
     slice thickness plus the needle radius, with a margin)."""
-    confirm_steps: tuple[float, ...] = (0.0, 0.00025, 0.0005, 0.00075, 0.001)
+    confirm_steps: tuple[float, ...] = (0.0, 0.00025, 0.0005)
     """Extra probe shifts (m) past the clearance, tried in turn on the side away from the
     needle, then the other, until the lesion shows beside the inserted needle."""
-    confirm_frames: int = 3
-    """Frames in a row the lesion must show at an offset."""
+    confirm_frames: int = 2
+    """Frames that must show the lesion where the plan puts it, within ``confirm_dwell``
+    frames at one offset."""
+    confirm_dwell: int = 8
+    """Frames spent at one confirmation offset before the next is tried."""
+    target_match_distance: float = 0.0025
+    """Largest distance (m, in the image) between a detection and the planned target's
+    image position for the detection to count as the lesion after the insertion (or the
+    lesion's measured radius, if larger)."""
     final_hold_s: float = 1.0
     """Hold time (s) after the confirmation before `done` turns True."""
+
+
+def needle_plane_offset(measured_radius: float, config: ClinicianConfig) -> float:
+    """Distance (m) to keep the needle line off the imaging plane, for a lesion whose
+    largest cross-section measured ``measured_radius`` (m) in the image.
+
+    After the insertion the probe shifts away from the needle until the needle leaves the
+    slice (``needle_clearance`` between them), so the plane ends up ``needle_clearance -
+    offset`` from the lesion centre. The offset is the smallest that leaves a cross-section
+    of ``final_view_radius`` there, for the lesion radius ``measured_radius +
+    radius_bias``, and it keeps the final plane at least ``min_view_offset`` off the
+    centre (0 for a large lesion: the needle in plane).
+    """
+    c = config
+    radius = measured_radius + c.radius_bias
+    view_offset = np.sqrt(max(radius**2 - c.final_view_radius**2, 0.0))
+    return c.needle_clearance - float(np.clip(view_offset, c.min_view_offset, c.needle_clearance))
+
+
+def lesion_at_plan(obs: Observation, max_distance: float) -> bool:
+    """Whether the image of ``obs`` shows the lesion where the plan puts it: a target
+    detection within ``max_distance`` (m, in the image plane) of the planned target's image
+    position, from the measured probe pose; a dark patch elsewhere does not count."""
+    us = obs.ultrasound
+    if not (us.contact.in_contact and us.target.visible):
+        return False
+    probe_q = obs.state[3:7].astype(float)
+    probe_rot = quaternion.to_matrix(probe_q / np.linalg.norm(probe_q))
+    lateral, _, depth = frame_point_to_image(obs.plan.target, probe_rot, obs.state[0:3])
+    miss = np.hypot(us.target.centroid[0] - lateral, us.target.centroid[1] - depth)
+    return bool(miss <= max_distance)
+
+
+def lesion_cluster(sightings, config: ClinicianConfig) -> np.ndarray | None:
+    """Mask of the sightings that are the lesion, or None if none look like it.
+
+    ``sightings``: rows ``(s, radius, lateral, depth)`` (m): the sweep elevation and the
+    detection's radius and image position. A cluster is the sightings within
+    ``cluster_distance`` of one sighting in the image and, in elevation, in one run without
+    gaps over ``sighting_gap``. The lesion's is the cluster with the most sightings, and it
+    must hold ``min_sightings`` spread over at least ``min_sighting_extent``: a lesion
+    shows over a range of elevations, while a lesion-like speckle patch changes as soon as
+    the plane moves on by a speckle cell.
+    """
+    if len(sightings) == 0:
+        return None
+    s, _, lateral, depth = np.asarray(sightings, dtype=float).T
+    d = config.cluster_distance
+    close = (np.abs(lateral[:, None] - lateral) <= d) & (np.abs(depth[:, None] - depth) <= d)
+    order = np.argsort(s)
+    best, best_count = None, 0
+    for i in range(len(s)):
+        members = order[close[i, order]]  # sorted by elevation
+        runs = np.concatenate([[0], np.cumsum(np.diff(s[members]) > config.sighting_gap)])
+        run = members[runs == runs[np.searchsorted(s[members], s[i])]]  # the run holding i
+        if run.size > best_count:
+            best, best_count = run, run.size
+    if best_count < config.min_sightings or np.ptp(s[best]) < config.min_sighting_extent:
+        return None
+    mask = np.zeros(len(s), bool)
+    mask[best] = True
+    return mask
 
 
 class Step(Enum):
@@ -193,12 +283,15 @@ class ScriptedClinician:
         self._pause = 0
         self._hold_count = 0
         self._scan_centre: np.ndarray | None = None
-        self._sightings: list[tuple[float, float, float]] = []
+        self._sightings: list[tuple[float, float, float, float]] = []
+        """(elevation s, radius, lateral, depth) of each plausible detection, metres."""
         self._prior = first_obs.plan.target.astype(float).copy()
         self._contact_z = float("nan")
         self._insert_direction: np.ndarray | None = None
         self._sweep_half_range = c.sweep_half_range
+        self._section_radius = 0.0
         self._needle_shift = np.zeros(3)
+        self._plane_offset = 0.0
         self._view_goal = self.probe_cmd.copy()
         self._confirm: list[np.ndarray] = []
         self._dwell = self._streak = 0
@@ -214,9 +307,8 @@ class ScriptedClinician:
     def act(self, obs: Observation) -> np.ndarray:
         """The 14-D action: probe target pose (FR3 base) then needle target pose (Panda
         base), each ``x y z qw qx qy qz``."""
-        self._target_visible = bool(
-            obs.ultrasound.contact.in_contact and obs.ultrasound.target.visible
-        )
+        match = max(self.config.target_match_distance, self._section_radius)
+        self._target_visible = lesion_at_plan(obs, match)
         if self._pause > 0:
             self._pause -= 1
         else:
@@ -283,27 +375,28 @@ class ScriptedClinician:
                 self._scan_centre[2] = goal[2]
                 self._goto(Step.SWEEP_START)
         elif self.step == Step.SWEEP_START:
+            self._record_sighting(obs, probe_p, elevation)
             goal = self._scan_centre - self._sweep_half_range * elevation
             self.probe_cmd, there = _toward(self.probe_cmd, goal, scan_step)
             if there:
                 self._goto(Step.SWEEP)
         elif self.step == Step.SWEEP:
-            s = float((probe_p - self._scan_centre) @ elevation)
-            target = us.target
-            if us.contact.in_contact and self._plausible(target, probe_p):
-                self._sightings.append((s, float(target.radius), float(target.centroid[0])))
-            last_seen = self._sightings[-1][0] if self._sightings else None
+            s = self._record_sighting(obs, probe_p, elevation)
+            cluster = lesion_cluster(self._sightings, self.config)
+            seen = np.array([sighting[0] for sighting in self._sightings])
+            near = seen.size > 0 and bool(np.any(np.abs(seen - s) <= c.sweep_past))
             goal = self._scan_centre + self._sweep_half_range * elevation
-            step = c.sweep_speed * self.probe_speed_factor * self.dt
+            speed = c.sweep_slow_speed if near else c.sweep_speed
+            step = speed * self.probe_speed_factor * self.dt
             self.probe_cmd, there = _toward(self.probe_cmd, goal, step)
-            passed = last_seen is not None and s > last_seen + c.sweep_past
-            if passed or there:
-                if self._sightings:
-                    self._set_view_goal(elevation, rot[:, 0])
-                    self._goto(Step.RETURN)
-                else:  # nothing seen: widen the sweep and try again
-                    self._sweep_half_range *= 1.5
-                    self._goto(Step.SWEEP_START)
+            passed = cluster is not None and s > seen[cluster].max() + c.sweep_past
+            if passed or (there and cluster is not None):
+                self._set_view_goal(elevation, rot[:, 0])
+                self._goto(Step.RETURN)
+            elif there:  # no lesion-like sightings: widen the sweep and try again
+                self._sightings.clear()
+                self._sweep_half_range *= 1.5
+                self._goto(Step.SWEEP_START)
         elif self.step == Step.RETURN:
             self.probe_cmd, there = _toward(self.probe_cmd, self._view_goal, scan_step)
             if there:
@@ -321,16 +414,26 @@ class ScriptedClinician:
                     self._view_goal = self._view_goal + lateral * rot[:, 0]
                     self._goto(Step.RETURN)
                 else:
+                    self._hold_count = 0
                     self._goto(Step.HOLD_VIEW)
         elif self.step == Step.HOLD_VIEW:
+            self._hold_count += 1
             if obs.phase >= Phase.NEEDLE_ALIGNMENT:
-                small = max(r for _, r, _ in self._sightings) < c.small_lesion_radius
-                self._needle_shift = -(c.needle_plane_offset if small else 0.0) * elevation
+                self._plane_offset = needle_plane_offset(self._section_radius, c)
                 self._goto(Step.NEEDLE_ALIGN)
+            elif self._hold_count * self.dt > c.hold_timeout_s:  # no stable view: rescan
+                self._sightings.clear()
+                self._sweep_half_range *= 1.5
+                self._goto(Step.SWEEP_START)
 
         needle_steps = (Step.NEEDLE_ALIGN, Step.NEEDLE_PRE_ENTRY, Step.NEEDLE_APPROACH)
         if self.step in needle_steps:
             direction = plan.direction
+            # the needle line (plan entry → target, shifted in elevation) ``_plane_offset``
+            # on the −y side of the plane the probe holds
+            plane_to_plan = float((plan.target - self.probe_cmd) @ elevation)
+            plane_to_plan = float(np.clip(plane_to_plan, -c.needle_clearance, c.needle_clearance))
+            self._needle_shift = -(self._plane_offset + plane_to_plan) * elevation
             goal_quat = _needle_orientation(direction, self._needle_x_hint)
             angle = float(quaternion.angle_between(self.needle_quat, goal_quat))
             max_angle = c.angular_speed * self.needle_speed_factor * self.dt
@@ -357,9 +460,12 @@ class ScriptedClinician:
         elif self.step == Step.INSERT:
             remaining = self._remaining(obs, needle_p)
             step = c.insert_speed * self.needle_speed_factor * self.dt
-            self.needle_cmd = self.needle_cmd + np.clip(remaining, -step, step) * (
-                self._insert_direction
-            )
+            # the command may lead the measured tip by at most ``max_insert_lead``: when
+            # friction holds the needle back the command does not wind up (and the tip then
+            # overshoots the target once it breaks free)
+            lead = float((self.needle_cmd - needle_p) @ self._insert_direction)
+            advance = min(float(np.clip(remaining, -step, step)), c.max_insert_lead - lead)
+            self.needle_cmd = self.needle_cmd + advance * self._insert_direction
             if abs(remaining) <= c.stop_tolerance:
                 needle_elevation = float((needle_p - probe_p) @ elevation)
                 side = -np.sign(needle_elevation) or 1.0
@@ -375,15 +481,26 @@ class ScriptedClinician:
             self.probe_cmd, there = _toward(self.probe_cmd, self._confirm[0], scan_step)
             if there:
                 self._dwell += 1
-                self._streak = self._streak + 1 if self._target_visible else 0
+                self._streak += self._target_visible
                 if self._streak >= c.confirm_frames or len(self._confirm) == 1:
                     self._hold_count = 0
                     self.step = Step.FINISHED
-                elif self._dwell >= 2 * c.confirm_frames:
+                elif self._dwell >= c.confirm_dwell:
                     self._confirm.pop(0)
                     self._dwell = self._streak = 0
         elif self.step == Step.FINISHED:
             self._hold_count += 1
+
+    def _record_sighting(self, obs: Observation, probe_p: np.ndarray, elevation: np.ndarray):
+        """Note a plausible lesion detection at the probe's sweep elevation; returns that
+        elevation ``s`` (m from the scan centre)."""
+        s = float((probe_p - self._scan_centre) @ elevation)
+        target = obs.ultrasound.target
+        seen = obs.ultrasound.contact.in_contact and self._plausible(target, probe_p)
+        if seen and np.isfinite(target.radius):
+            lateral, depth = (float(v) for v in target.centroid)
+            self._sightings.append((s, float(target.radius), lateral, depth))
+        return s
 
     def _plausible(self, target, probe_p: np.ndarray) -> bool:
         """Whether a target detection is near where the prior puts the lesion."""
@@ -401,16 +518,24 @@ class ScriptedClinician:
         """Probe goal at the elevation of the largest cross-section, lesion centred.
 
         Fits ``radius² = a + b s + c s²`` (a disc cut of a sphere at elevation ``s``) to the
-        sightings and takes the vertex; falls back to the largest sighting.
+        lesion's sightings (`lesion_cluster`) and takes the vertex; falls back to the
+        largest sighting. The largest cross-section radius (the fit's vertex value, within
+        the sightings' range) is kept as the lesion's measured radius.
         """
-        s, radius, lateral = (np.asarray(v) for v in zip(*self._sightings, strict=True))
+        cluster = lesion_cluster(self._sightings, self.config)
+        s, radius, lateral, _ = (np.asarray(v)[cluster] for v in zip(*self._sightings, strict=True))
         best = int(np.argmax(radius))
         centre = s[best]
+        self._section_radius = float(radius[best])
         strong = radius >= 0.5 * radius[best]
         if strong.sum() >= 5:
-            c2, c1, _ = np.polyfit(s[strong], radius[strong] ** 2, 2)
+            c2, c1, c0 = np.polyfit(s[strong], radius[strong] ** 2, 2)
             if c2 < 0:
                 centre = float(np.clip(-c1 / (2 * c2), s[strong].min(), s[strong].max()))
+                peak = c0 + c1 * centre + c2 * centre**2
+                self._section_radius = float(
+                    np.clip(np.sqrt(max(peak, 0.0)), radius[strong].min(), radius[best])
+                )
         near = np.abs(s - centre) <= 0.5 * radius[best]
         offset = float(np.mean(lateral[near])) if near.any() else float(lateral[best])
         self._view_goal = self._scan_centre + centre * elevation + offset * lateral_axis
