@@ -36,6 +36,7 @@
   <asset>
     <model name="fr3" file="fr3.xml"/>
     <model name="panda" file="panda.xml"/>
+    <model name="calibration_board" file="calibration_board.xml"/>
     <material name="table" rgba="0.55 0.45 0.35 1"/>
     <material name="floor" rgba="0.3 0.32 0.35 1"/>
     <material name="gel" rgba="0.8 0.55 0.5 1"/>
@@ -83,6 +84,15 @@
              armature="0.001"/>
       <inertial pos="0 0 0" mass="0.01" diaginertia="1e-6 1e-6 1e-6"/>
     </body>
+
+    <!-- Calibration plate (calibration_board.xml) lying on the table beside the phantom, on
+         the side away from the Panda (world -y), clear of the probe's work on the phantom top
+         and of the needle's approach from the Panda side. Both wrist cameras can see it.
+         Board frame: origin at inner corner (0, 0), +x = world +x, +y = world -y, +z into
+         the board (world -z); the printed face is 3.05 mm above the table. -->
+    <frame name="calibration_board" pos="0.6125 -0.17 0.00305" quat="0 1 0 0">
+      <attach model="calibration_board" body="board" prefix="board/"/>
+    </frame>
 
     <camera name="overhead" pos="0.6 -0.38 0.95" fovy="55"
             xyaxes="0.9991 -0.0434 0 0.0384 0.883 0.4678"/>

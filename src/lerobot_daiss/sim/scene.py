@@ -16,6 +16,12 @@ Frames (metres; quaternions scalar-first ``(qw, qx, qy, qz)``):
 * tool-tip frames (sites ``probe_tip``, ``needle_tip``): probe — origin at the transducer
   face centre, +z along the beam, +x along the array, +y the elevation axis; needle —
   origin at the point, +z along the shaft in the insertion direction.
+* **flange** (site ``flange`` of each arm): Franka's flange frame, link 7 + 107 mm; the
+  pose the robot's forward kinematics reports. **camera**: a camera's OpenCV optical frame
+  (x right, y down, z along the view), see :meth:`DaissScene.world_T_camera`.
+* **board**: the calibration chessboard lying on the table beside the phantom (world -y
+  side, centre at (0.7, -0.22)), :data:`CALIBRATION_BOARD`: origin at its first inner
+  corner, +x = world +x, +y = world -y, +z into the board (world -z).
 
 Arms are addressed by their tool, ``"probe"`` (FR3) or ``"needle"`` (Panda), as in the
 feature names.
@@ -28,16 +34,19 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import mujoco
 import numpy as np
 
+from lerobot_daiss.control.calibration import ChessboardTarget
 from lerobot_daiss.sim.needle_tissue import NeedleTissue
 
 ASSETS_ENV_VAR = "DAISS_SIM_ASSETS"
 
 
 def sim_assets_dir() -> Path:
-    """The directory holding ``scene.xml``, ``fr3.xml`` and ``panda.xml``.
+    """The directory holding ``scene.xml``, ``fr3.xml``, ``panda.xml`` and
+    ``calibration_board.xml``.
 
     Looked up in this order: the ``DAISS_SIM_ASSETS`` environment variable; the repository
     checkout this module lives in (editable installs); ``<prefix>/share/lerobot_daiss/
@@ -99,6 +108,20 @@ ARM_SPECS: dict[str, ArmSpec] = {
     ),
 }
 N_ARM_JOINTS = 7
+
+FLANGE_SITE = "flange"
+"""Each arm's flange site, unprefixed: Franka's flange frame (link 7 + 107 mm), the frame
+whose base pose the robot's forward kinematics reports and hand-eye calibration uses."""
+
+CALIBRATION_BOARD = ChessboardTarget(inner_corners=(8, 5), square_size=0.025)
+"""The chessboard plate lying on the table (``sim_assets/calibration_board.xml``): 8 x 5
+inner corners, 25 mm squares. Its MJCF body ``board/board`` IS the board frame of
+``CALIBRATION_BOARD.object_points`` (origin at inner corner (0, 0), +z into the board)."""
+_BOARD_BODY = "board/board"
+
+_MUJOCO_FROM_OPENCV_CAMERA = np.diag([1.0, -1.0, -1.0])
+"""Rotation of the OpenCV optical frame (x right, y down, z forward) in MuJoCo's camera
+frame (x right, y up, looking along -z)."""
 
 CAMERA_NAMES = ("probe_wrist", "needle_wrist", "overhead")
 _MODEL_CAMERA = {
@@ -175,11 +198,15 @@ class DaissScene:
         self._phantom_geom = m.geom("phantom").id
         self._phantom_body = m.body("phantom").id
         self._target_site = m.site("target_marker").id
+        self._flange_site = {
+            arm: m.site(spec.prefix + FLANGE_SITE).id for arm, spec in ARM_SPECS.items()
+        }
+        self._board_body = m.body(_BOARD_BODY).id
         self._nominal_phantom_pos = m.body_pos[self._phantom_body].copy()
         self._nominal_phantom_quat = m.body_quat[self._phantom_body].copy()
         self._nominal_light_diffuse = m.light_diffuse.copy()
         self._nominal_light_dir = m.light_dir.copy()
-        self._renderers: dict[tuple[int, int], mujoco.Renderer] = {}
+        self._renderers: dict[tuple[int, ...], mujoco.Renderer] = {}
         self.reset()
 
     # -- episode -------------------------------------------------------------------------
@@ -270,6 +297,15 @@ class DaissScene:
         """True 4x4 pose of the Panda base in the FR3 base frame (the calibration target)."""
         return np.linalg.inv(self.world_T_base("probe")) @ self.world_T_base("needle")
 
+    def base_T_flange(self, arm: str) -> np.ndarray:
+        """Measured 4x4 pose of the arm's flange frame in its base frame (the forward
+        kinematics pose the real robot reports, ``O_T_F``; not the tool tip)."""
+        f = self._flange_site[arm]
+        world_T_flange = np.eye(4)
+        world_T_flange[:3, :3] = self.data.site_xmat[f].reshape(3, 3)
+        world_T_flange[:3, 3] = self.data.site_xpos[f]
+        return np.linalg.inv(self.world_T_base(arm)) @ world_T_flange
+
     def tool_pose(self, arm: str, frame: str = "base") -> tuple[np.ndarray, np.ndarray]:
         """Measured tool-tip pose ``(position m, quaternion wxyz)`` in ``frame``.
 
@@ -340,6 +376,84 @@ class DaissScene:
             self._renderers[(height, width)] = renderer
         renderer.update_scene(self.data, camera=_MODEL_CAMERA[camera_name])
         return renderer.render()
+
+    def render_antialiased(
+        self, camera_name: str, height: int, width: int, supersample: int = 2, samples: int = 4
+    ) -> np.ndarray:
+        """Anti-aliased RGB image ``uint8 (height, width, 3)`` for calibration.
+
+        Rendered ``supersample`` times larger with ``samples``-fold multisampling, then
+        area-averaged down: chessboard corners to about 0.05 px instead of 0.2 px, as a
+        real lens's blur would give. Same intrinsics as ``render(camera_name, height,
+        width)`` (:meth:`camera_intrinsics`). Several times dearer than :meth:`render`
+        (about 60 ms at 480 x 640 on CPU): not for the policy loop.
+        """
+        self._camera_id(camera_name)
+        big = (height * supersample, width * supersample)
+        limit = (self.model.vis.global_.offheight, self.model.vis.global_.offwidth)
+        if big[0] > limit[0] or big[1] > limit[1]:
+            raise ValueError(
+                f"{supersample}x supersampling of {height}x{width} needs a {big[0]}x{big[1]} "
+                f"offscreen buffer; the model's is {limit[0]}x{limit[1]}"
+            )
+        key = (*big, samples)  # 3-tuple keys: never a plain render() renderer
+        renderer = self._renderers.get(key)
+        if renderer is None:
+            quality = self.model.vis.quality
+            nominal, quality.offsamples = quality.offsamples, samples
+            try:
+                renderer = mujoco.Renderer(self.model, *big)
+            finally:
+                quality.offsamples = nominal
+            self._renderers[key] = renderer
+        renderer.update_scene(self.data, camera=_MODEL_CAMERA[camera_name])
+        image = renderer.render()
+        if supersample == 1:
+            return image
+        return cv2.resize(image, (width, height), interpolation=cv2.INTER_AREA)
+
+    def camera_intrinsics(self, camera_name: str, height: int, width: int) -> np.ndarray:
+        """3x3 pinhole camera matrix ``K`` (px) of ``render(camera_name, height, width)``.
+
+        From the camera's vertical field of view ``fovy``: square pixels, ``f = (height /
+        2) / tan(fovy / 2)``, principal point at the image centre in OpenCV's pixel
+        convention (pixel centres at integers): ``((width - 1) / 2, (height - 1) / 2)``.
+        No lens distortion. It maps the OpenCV optical frame of :meth:`world_T_camera`.
+        """
+        cam = self._camera_id(camera_name)
+        if np.any(self.model.cam_sensorsize[cam] > 0):
+            raise NotImplementedError(f"camera {camera_name!r} uses a sensor size, not fovy")
+        focal = 0.5 * height / np.tan(0.5 * np.deg2rad(self.model.cam_fovy[cam]))
+        return np.array(
+            [[focal, 0.0, 0.5 * (width - 1)], [0.0, focal, 0.5 * (height - 1)], [0.0, 0.0, 1.0]]
+        )
+
+    def world_T_camera(self, camera_name: str) -> np.ndarray:
+        """4x4 pose of the camera's OpenCV optical frame (x right, y down, z forward along
+        the view) in the world frame."""
+        cam = self._camera_id(camera_name)
+        pose = np.eye(4)
+        pose[:3, :3] = self.data.cam_xmat[cam].reshape(3, 3) @ _MUJOCO_FROM_OPENCV_CAMERA
+        pose[:3, 3] = self.data.cam_xpos[cam]
+        return pose
+
+    def flange_T_camera(self, arm: str) -> np.ndarray:
+        """True 4x4 pose of the arm's wrist camera (OpenCV optical frame) in its flange
+        frame: what hand-eye calibration estimates (ground truth for tests)."""
+        world_T_flange = self.world_T_base(arm) @ self.base_T_flange(arm)
+        camera = self.world_T_camera(ARM_SPECS[arm].wrist_camera)
+        return np.linalg.inv(world_T_flange) @ camera
+
+    def world_T_board(self) -> np.ndarray:
+        """True 4x4 pose of the calibration board frame (:data:`CALIBRATION_BOARD`) in the
+        world frame."""
+        b = self._board_body
+        return _pose_matrix(self.data.xpos[b], self.data.xquat[b])
+
+    def _camera_id(self, camera_name: str) -> int:
+        if camera_name not in _MODEL_CAMERA:
+            raise ValueError(f"unknown camera {camera_name!r}; valid names: {CAMERA_NAMES}")
+        return self.model.camera(_MODEL_CAMERA[camera_name]).id
 
     def close(self) -> None:
         """Free the renderers' GL contexts."""
