@@ -1,9 +1,11 @@
 # lerobot-train --config_path=configs/train_phase_act.yaml \
-#     --dataset.repo_id=<your repo id> --dataset.root=<local dataset dir>
+#     --dataset.repo_id=daiss/sim_demos --dataset.root=<local dataset dir>
 # PhaseACT at its defaults on CPU; the dynamic mask weighs scanning and insertion (phases 1, 3)
 # twice as much as the transit phases, as the paper does. Offline: no hub push, no wandb.
+# Videos decode with PyAV, which needs no system FFmpeg.
 dataset:
-  repo_id: daiss/needle_insertion
+  repo_id: daiss/sim_demos
+  video_backend: pyav
 policy:
   type: phase_act
   device: cpu

@@ -22,6 +22,8 @@ class PluginType(NamedTuple):
 PLUGIN_TYPES: tuple[PluginType, ...] = (
     PluginType("policy", "phase_act", "lerobot_daiss.policies.phase_act.configuration_phase_act"),
     PluginType("env", "daiss", "lerobot_daiss.envs.configuration_daiss"),
+    PluginType("robot", "daiss_follower", "lerobot_daiss.robots.config_daiss_follower"),
+    PluginType("teleop", "daiss_leader", "lerobot_daiss.teleoperators.config_daiss_leader"),
 )
 
 

@@ -1,0 +1,22 @@
+# lerobot-train --config_path=configs/train_act.yaml \
+#     --dataset.repo_id=daiss/sim_demos --dataset.root=<local dataset dir>
+# LeRobot's own ACT on the same data, for the side-by-side comparison with PhaseACT
+# (configs/train_phase_act.yaml): same steps, batch and seed. ACT's ResNet-18 backbone is
+# trained from scratch here (no weight download: pretrained_backbone_weights is null).
+dataset:
+  repo_id: daiss/sim_demos
+  video_backend: pyav
+policy:
+  type: act
+  device: cpu
+  push_to_hub: false
+  pretrained_backbone_weights: null
+output_dir: outputs/train/act
+steps: 20000
+batch_size: 16
+num_workers: 2
+log_freq: 100
+save_freq: 5000
+seed: 1000
+wandb:
+  enable: false

@@ -1,0 +1,168 @@
+"""The DAISS follower as a LeRobot Robot: both arms, their cameras, the phase and the plan.
+
+* Actions (`features.action_names`): the 14 target tool-tip poses, each arm in its own
+  base frame. `send_action` passes them through the command path (workspace clamp, target
+  queue at the control rate, collision gate) and returns the targets actually queued.
+* Observations: ``observation.state`` by name (`features.state_names`: measured poses,
+  joints, the live ``phase`` from the phase tracker, the plan) and the four images.
+* Calibration: the hand-eye + base-to-base chain giving ``fr3_T_panda``, saved as
+  ``<calibration_dir>/<id>.json`` and reloaded on connect.
+
+A rejected action (NaN, inf, zero quaternion) is logged and not executed: the arms hold
+their last accepted targets, and the returned action says so.
+"""
+
+from __future__ import annotations
+
+import logging
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+from lerobot.robots.robot import Robot
+from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
+
+from lerobot_daiss import features
+from lerobot_daiss.control.calibration import BaseToBaseCalibration
+from lerobot_daiss.geometry import Pose
+from lerobot_daiss.robots import follower_link
+from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
+from lerobot_daiss.robots.follower_backend import FollowerBackend
+
+logger = logging.getLogger(__name__)
+
+DEFAULT_ID = "daiss"
+"""Robot id when none is given (names the calibration file and the follower link)."""
+
+
+def make_follower_backend(config: DaissFollowerConfig) -> FollowerBackend:
+    if config.backend == "sim":
+        from lerobot_daiss.robots.sim_follower_backend import SimFollowerBackend
+
+        return SimFollowerBackend(config)
+    from lerobot_daiss.robots.franka_follower_backend import FrankaFollowerBackend
+
+    return FrankaFollowerBackend(config)
+
+
+class DaissFollower(Robot):
+    """FR3 + probe and Panda + needle (``--robot.type=daiss_follower``)."""
+
+    config_class = DaissFollowerConfig
+    name = "daiss_follower"
+
+    def __init__(self, config: DaissFollowerConfig):
+        if config.id is None:
+            config.id = DEFAULT_ID
+        self.base_to_base: BaseToBaseCalibration | None = None
+        super().__init__(config)  # loads an existing calibration file
+        self.config = config
+        self.backend = make_follower_backend(config)
+        self.rejected_actions = 0
+
+    # -- features --------------------------------------------------------------------------
+
+    @cached_property
+    def observation_features(self) -> dict:
+        state = dict.fromkeys(features.state_names(), float)
+        return {**state, **self.backend.camera_shapes}
+
+    @cached_property
+    def action_features(self) -> dict:
+        return dict.fromkeys(features.action_names(), float)
+
+    @property
+    def cameras(self) -> dict:
+        """Camera names (LeRobot sizes its image writer by ``len(robot.cameras)``)."""
+        return self.backend.camera_shapes
+
+    # -- connection and calibration ------------------------------------------------------
+
+    @property
+    def is_connected(self) -> bool:
+        return self.backend.is_connected
+
+    def connect(self, calibrate: bool = True) -> None:
+        if self.is_connected:
+            raise DeviceAlreadyConnectedError(f"{self} is already connected")
+        self.backend.connect()
+        if self.base_to_base is not None:
+            logger.info("%s: fr3_T_panda from %s", self, self.calibration_fpath)
+            self.backend.use_calibration(self.base_to_base)
+        elif calibrate:
+            self.calibrate()
+        else:
+            logger.warning("%s connected without a base-to-base calibration", self)
+        self.configure()
+
+    @property
+    def is_calibrated(self) -> bool:
+        return self.base_to_base is not None
+
+    def calibrate(self) -> None:
+        self._require_connection()
+        calibration = self.backend.calibrate()
+        logger.info("%s calibrated: %s", self, calibration.summary())
+        self.base_to_base = calibration
+        self._save_calibration()
+        self.backend.use_calibration(calibration)
+
+    def _load_calibration(self, fpath: Path | None = None) -> None:
+        self.base_to_base = BaseToBaseCalibration.load(fpath or self.calibration_fpath)
+
+    def _save_calibration(self, fpath: Path | None = None) -> None:
+        self.base_to_base.save(fpath or self.calibration_fpath)
+
+    def configure(self) -> None:
+        """Nothing to set beyond the connection (collision thresholds and gains are applied
+        by the arm drivers when they connect)."""
+
+    # -- loop ----------------------------------------------------------------------------
+
+    def get_observation(self) -> dict:
+        self._require_connection()
+        frame = self.backend.observe()
+        probe_target, needle_target = self.backend.targets()
+        follower_link.publish(
+            self.id,
+            follower_link.FollowerSnapshot(
+                frame.probe,
+                frame.needle,
+                probe_target,
+                needle_target,
+                frame.episode,
+                frame.time_s,
+                frame.detail,
+            ),
+        )
+        observation = dict(zip(features.state_names(), frame.state.tolist(), strict=True))
+        observation.update(frame.images)
+        return observation
+
+    def send_action(self, action: dict) -> dict:
+        self._require_connection()
+        names = features.action_names()
+        missing = [n for n in names if n not in action]
+        if missing:
+            raise ValueError(f"action is missing {missing}; expected the 14 names {names}")
+        vector = np.array([float(action[n]) for n in names])
+        try:
+            probe, needle = self.backend.send(
+                Pose(vector[:3], vector[3:7]), Pose(vector[7:10], vector[10:])
+            )
+        except ValueError as exc:
+            self.rejected_actions += 1
+            logger.warning("%s: %s", self, exc)
+            probe, needle = self.backend.targets()
+        sent = np.concatenate((probe.as_vector(), needle.as_vector()))
+        return dict(zip(names, sent.tolist(), strict=True))
+
+    def disconnect(self) -> None:
+        if not self.is_connected:
+            raise DeviceNotConnectedError(f"{self} is not connected")
+        follower_link.withdraw(self.id)
+        self.backend.disconnect()
+
+    def _require_connection(self) -> None:
+        if not self.is_connected:
+            raise DeviceNotConnectedError(f"{self} is not connected; call connect() first")

@@ -1,0 +1,169 @@
+"""The DAISS leader as a LeRobot Teleoperator: tracked tools → follower tool-tip targets.
+
+`get_action` reads the latest tracker frame (NDI in a background thread, the emulated
+tracker with the scripted clinician, or a replayed log), runs docking / hold / clutch per
+tool (`ArmEngagement`) and returns the 14 follower targets through each arm's absolute
+`ReferenceMapping`, each arm in its own base frame. A missing, NaN or stale tool, and an
+unhealthy or silent tracker, hold that arm on its last target.
+
+The zero-reference comes from the follower: the leader reads the connected
+`DaissFollower` of the same process (`follower_link`), which LeRobot's loops observe
+before they ask the leader for an action.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from functools import cached_property
+
+from lerobot.teleoperators.teleoperator import Teleoperator
+from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
+
+from lerobot_daiss import features
+from lerobot_daiss.control.reference_mapping import ReferenceMapping
+from lerobot_daiss.robots import follower_link
+from lerobot_daiss.teleoperators.config_daiss_leader import TOOL_NAMES, DaissLeaderConfig
+from lerobot_daiss.teleoperators.engagement import ArmEngagement, EngagementState
+from lerobot_daiss.teleoperators.ndi_tracker import NO_SAMPLE, TrackerReading
+from lerobot_daiss.teleoperators.tracker_log import TrackerLogWriter
+
+logger = logging.getLogger(__name__)
+
+
+class DaissLeader(Teleoperator):
+    """Probe and needle leader tools (``--teleop.type=daiss_leader``)."""
+
+    config_class = DaissLeaderConfig
+    name = "daiss_leader"
+
+    def __init__(self, config: DaissLeaderConfig):
+        if config.id is None:
+            config.id = "daiss"
+        super().__init__(config)
+        self.config = config
+        self.arms = {
+            name: ArmEngagement(
+                ReferenceMapping(config.rotation(f"{name}_tracker_to_base"), config.scale),
+                config.dock_still_s,
+                config.dock_tolerance_m,
+                config.stale_after_s,
+            )
+            for name in TOOL_NAMES
+        }
+        self._source = None
+        self._log: TrackerLogWriter | None = None
+        self._episode: int | None = None
+        self._healthy = True
+        self.last_reading: TrackerReading | None = None
+
+    @cached_property
+    def action_features(self) -> dict:
+        return dict.fromkeys(features.action_names(), float)
+
+    @cached_property
+    def feedback_features(self) -> dict:
+        return {}
+
+    @property
+    def is_connected(self) -> bool:
+        return self._source is not None
+
+    @property
+    def is_calibrated(self) -> bool:
+        """The docking stand defines the zero-reference: nothing to calibrate."""
+        return True
+
+    def calibrate(self) -> None:
+        """Nothing to do: docking the tools sets the mapping's zero-reference."""
+
+    def configure(self) -> None:
+        """Nothing to set beyond `connect`."""
+
+    def connect(self, calibrate: bool = True) -> None:
+        if self.is_connected:
+            raise DeviceAlreadyConnectedError(f"{self} is already connected")
+        c = self.config
+        if c.backend == "ndi":
+            from lerobot_daiss.teleoperators.ndi_tracker import NDITrackerConfig, NDITrackerReader
+
+            reader = NDITrackerReader(
+                NDITrackerConfig(
+                    c.serial_port, list(c.rom_files), list(TOOL_NAMES), c.silence_timeout_s
+                )
+            )
+            reader.connect()
+            source = reader
+        elif c.backend == "replay":
+            from lerobot_daiss.teleoperators.tracker_log import ReplayTracker
+
+            source = ReplayTracker(c.replay_path, list(TOOL_NAMES))
+        else:
+            from lerobot_daiss.teleoperators.simulated_operator import SimulatedOperator
+
+            source = SimulatedOperator(c)
+        if c.log_path:
+            self._log = TrackerLogWriter(c.log_path)
+        self._source = source
+        self._episode = None
+        logger.info("%s connected (backend %s)", self, c.backend)
+
+    def get_action(self) -> dict:
+        if not self.is_connected:
+            raise DeviceNotConnectedError(f"{self} is not connected; call connect() first")
+        snapshot = follower_link.latest(self.config.follower_id)
+        if snapshot is None:
+            raise RuntimeError(
+                "daiss_leader needs a connected daiss_follower in the same process (its pose is "
+                "the mapping's zero-reference); observe the follower before asking for actions"
+            )
+        if snapshot.episode != self._episode:
+            self._episode = snapshot.episode
+            for arm in self.arms.values():
+                arm.reset()
+            if self.config.backend == "sim":
+                self._source.start_episode(snapshot)
+        reading, now_s = self._read(snapshot)
+        self.last_reading = reading
+        if self._log is not None:
+            self._log.write(now_s, reading)
+        if reading.healthy != self._healthy:
+            self._healthy = reading.healthy
+            log = logger.info if reading.healthy else logger.warning
+            log("%s: tracker %s", self, "healthy again" if reading.healthy else reading.error)
+        targets = {}
+        for name, follower_target in (
+            ("probe", snapshot.probe_target),
+            ("needle", snapshot.needle_target),
+        ):
+            tool = reading.tools.get(name, NO_SAMPLE) if reading.healthy else NO_SAMPLE
+            targets[name] = self.arms[name].update(tool, now_s, follower_target)
+        values = [*targets["probe"].as_vector(), *targets["needle"].as_vector()]
+        return dict(zip(features.action_names(), map(float, values), strict=True))
+
+    def _read(self, snapshot) -> tuple[TrackerReading, float]:
+        if self.config.backend == "sim":
+            engaged = all(a.state is not EngagementState.DOCKING for a in self.arms.values())
+            return self._source.read(snapshot, engaged), snapshot.time_s
+        now_s = time.monotonic()
+        if self.config.backend == "replay":
+            return self._source.latest(now_s), now_s
+        return self._source.latest(), now_s
+
+    @property
+    def engaged(self) -> bool:
+        """Both tools docked at least once this episode and currently driving their arms."""
+        return all(a.state is EngagementState.ENGAGED for a in self.arms.values())
+
+    def send_feedback(self, feedback: dict) -> None:
+        """The tools are passive: no feedback."""
+
+    def disconnect(self) -> None:
+        if not self.is_connected:
+            raise DeviceNotConnectedError(f"{self} is not connected")
+        if self.config.backend == "ndi":
+            self._source.close()
+        if self._log is not None:
+            self._log.close()
+            self._log = None
+        self._source = None

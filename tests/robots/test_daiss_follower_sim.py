@@ -1,0 +1,175 @@
+"""DaissFollower and DaissLeader on the sim backends, through LeRobot's device API."""
+
+import time
+
+import numpy as np
+import pytest
+from lerobot.utils.errors import DeviceNotConnectedError
+
+from lerobot_daiss import features
+from lerobot_daiss.envs.needle_insertion_env import NeedleInsertionEnv
+from lerobot_daiss.phases import Phase
+from lerobot_daiss.robots import follower_link
+from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
+from lerobot_daiss.robots.daiss_follower import DaissFollower
+from lerobot_daiss.teleoperators.config_daiss_leader import DaissLeaderConfig
+from lerobot_daiss.teleoperators.daiss_leader import DaissLeader
+
+pytestmark = pytest.mark.timeout(300)
+
+
+@pytest.fixture
+def follower(tmp_path):
+    robot = DaissFollower(
+        DaissFollowerConfig(seed=3, calibration_dir=tmp_path, new_episode_after_pause_s=0)
+    )
+    robot.connect(calibrate=False)
+    yield robot
+    if robot.is_connected:
+        robot.disconnect()
+
+
+def test_features_are_the_env_and_dataset_names(follower):
+    env = NeedleInsertionEnv()
+    assert list(follower.action_features) == features.action_names()
+    state_keys = [k for k, v in follower.observation_features.items() if v is float]
+    assert state_keys == features.state_names()
+    for cam in features.IMAGE_KEYS:
+        assert follower.observation_features[cam] == env.observation_space["pixels"][cam].shape
+    obs = follower.get_observation()
+    assert set(obs) == set(follower.observation_features)
+    for cam in features.IMAGE_KEYS:
+        assert obs[cam].shape == follower.observation_features[cam] and obs[cam].dtype == np.uint8
+    assert obs["phase"] == float(Phase.PROBE_POSITIONING)
+    assert np.isfinite([obs[n] for n in features.state_names()]).all()
+
+
+def measured_action(obs):
+    return {n: obs[n] for n in features.action_names()}
+
+
+def test_bad_actions_hold_the_arms_and_say_so(follower):
+    obs = follower.get_observation()
+    hold = measured_action(obs)
+    bad = dict(hold, **{"probe.x": float("nan")})
+    sent = follower.send_action(bad)
+    assert follower.rejected_actions == 1
+    np.testing.assert_allclose([sent[n] for n in hold], [hold[n] for n in hold], atol=1e-9)
+    after = follower.get_observation()
+    np.testing.assert_allclose(
+        [after[n] for n in ("probe.x", "probe.y", "probe.z")],
+        [hold[n] for n in ("probe.x", "probe.y", "probe.z")],
+        atol=5e-4,
+    )
+    with pytest.raises(ValueError, match=r"missing \['needle\.qz'\]"):
+        follower.send_action({k: v for k, v in hold.items() if k != "needle.qz"})
+
+
+def test_far_target_is_clamped_and_the_clamped_target_is_returned(follower):
+    obs = follower.get_observation()
+    action = dict(measured_action(obs), **{"probe.z": 5.0})
+    sent = follower.send_action(action)
+    assert sent["probe.z"] == pytest.approx(0.45)  # the workspace box's top (FR3 base)
+
+
+def test_a_pause_in_commands_starts_the_next_episode(tmp_path):
+    robot = DaissFollower(
+        DaissFollowerConfig(seed=7, calibration_dir=tmp_path, new_episode_after_pause_s=0.05)
+    )
+    robot.connect(calibrate=False)
+    first = robot.get_observation()
+    robot.send_action(measured_action(first))
+    assert follower_link.latest(robot.id).episode == 0
+    time.sleep(0.1)
+    second = robot.get_observation()
+    snapshot = follower_link.latest(robot.id)
+    assert snapshot.episode == 1 and robot.backend.seed == 8
+    assert second["plan.target.x"] != first["plan.target.x"]  # a new phantom, a new prior
+    robot.disconnect()
+    assert follower_link.latest(robot.id) is None
+    with pytest.raises(DeviceNotConnectedError):
+        robot.get_observation()
+
+
+def run_procedure(robot, leader, max_frames=675):
+    phases = []
+    for _ in range(max_frames):
+        obs = robot.get_observation()
+        phases.append(int(obs["phase"]))
+        robot.send_action(leader.get_action())
+        if leader._source.clinician.done:
+            break
+    return phases
+
+
+def test_sim_leader_drives_a_whole_procedure_through_the_tracker_path(follower):
+    leader = DaissLeader(DaissLeaderConfig(seed=3))
+    leader.connect()
+    with pytest.raises(RuntimeError, match="needs a connected daiss_follower"):
+        follower_link.withdraw(follower.id)
+        leader.get_action()
+    phases = run_procedure(follower, leader)
+    assert leader._source.clinician.done, f"procedure not finished in {len(phases)} frames"
+    assert phases[0] == Phase.PROBE_POSITIONING
+    assert sorted(set(phases)) == [int(p) for p in Phase], "every phase, forward only"
+    assert phases == sorted(phases)
+    assert follower.backend.sim.tip_in_target()
+    reading = leader.last_reading
+    assert reading.tools["probe"].frame_number > 3 * len(phases)  # 60 Hz tracker, 15 Hz loop
+    leader.disconnect()
+
+
+def test_tracker_dropouts_hold_the_arm_without_jumps(follower, tmp_path):
+    config = DaissLeaderConfig(seed=1, log_path=str(tmp_path / "tracker.jsonl"))
+    config.tracker.dropout_probability = 0.05
+    leader = DaissLeader(config)
+    leader.connect()
+    last = None
+    worst_step = 0.0
+    for _ in range(150):
+        obs = follower.get_observation()
+        action = leader.get_action()
+        target = np.array([action[n] for n in ("probe.x", "probe.y", "probe.z")])
+        if last is not None:
+            worst_step = max(worst_step, float(np.linalg.norm(target - last)))
+        last = target
+        follower.send_action(action)
+    assert leader.arms["probe"].holds + leader.arms["needle"].holds > 0
+    # The clinician moves ≤ ~0.25 m/s: a step of one 15 Hz frame stays under 2 cm even
+    # across dropouts (a jump to a re-engaged offset would not).
+    assert worst_step < 0.02
+    leader.disconnect()
+    lines = (tmp_path / "tracker.jsonl").read_text().splitlines()
+    assert len(lines) > 100 and '"p": null' in "".join(lines)
+    del obs
+
+
+@pytest.mark.parametrize(
+    "content",
+    [
+        "{not json",
+        '{"format_version": 1, "fr3_T_panda": [[1, 0], [0, 1]]}',
+    ],
+)
+def test_a_corrupted_calibration_file_is_named_at_construction(tmp_path, content):
+    (tmp_path / "daiss.json").write_text(content)
+    with pytest.raises(ValueError, match=r"daiss\.json"):
+        DaissFollower(DaissFollowerConfig(calibration_dir=tmp_path))
+
+
+def test_sim_calibration_is_saved_and_reloaded_on_connect(tmp_path):
+    robot = DaissFollower(DaissFollowerConfig(seed=5, calibration_dir=tmp_path))
+    assert not robot.is_calibrated
+    robot.connect()  # no file yet: calibrates on the wrist cameras
+    truth = robot.backend.sim.scene.fr3_T_panda()
+    measured = robot.base_to_base.fr3_T_panda
+    assert np.linalg.norm(measured[:3, 3] - truth[:3, 3]) <= 1e-3
+    assert robot.backend.sim.fr3_T_panda is not truth
+    np.testing.assert_array_equal(robot.backend.sim.fr3_T_panda, measured)  # used by the gate
+    robot.disconnect()
+    again = DaissFollower(DaissFollowerConfig(seed=5, calibration_dir=tmp_path))
+    assert again.is_calibrated
+    np.testing.assert_array_equal(again.base_to_base.fr3_T_panda, measured)
+    again.connect()
+    np.testing.assert_array_equal(again.backend.sim.fr3_T_panda, measured)
+    again.disconnect()
