@@ -53,7 +53,7 @@ def recorded(tmp_path_factory):
         f"--config_path={CONFIGS / 'record_sim.yaml'}",
         f"--dataset.root={root}",
         "--dataset.num_episodes=2",
-        "--dataset.episode_time_s=32",
+        "--dataset.episode_time_s=40",
         f"--robot.calibration_dir={calibration}",
     )
     return root, calibration, log

@@ -33,7 +33,9 @@ def test_stays_on_the_shorter_arc(q0, q1):
     from_start = quaternion.angle_between(out, q0)
     to_end = quaternion.angle_between(out, q1)
     np.testing.assert_allclose(from_start + to_end, total, atol=1e-6)
-    # Negating the target (same rotation) changes nothing: hemisphere rule.
+    # Negating the target (same rotation) changes nothing: hemisphere rule. At exactly
+    # 180° apart (q0 · q1 = 0) both arcs are equally short and the rule cannot choose.
+    assume(abs(float(q0 @ q1)) > 1e-6)
     np.testing.assert_allclose(
         quaternion.angle_between(slerp(q0, -q1, ALPHAS), out), 0.0, atol=1e-6
     )

@@ -42,6 +42,11 @@ class SimulatedOperator:
 
     def start_episode(self, snapshot: FollowerSnapshot) -> None:
         """A new procedure: a fresh clinician, the tools back in their docks."""
+        if snapshot.observation is None:
+            raise RuntimeError(
+                "teleop backend=sim needs robot backend=sim: the simulated clinician watches "
+                "the simulated ultrasound image"
+            )
         self.clinician = ScriptedClinician(seed=self.config.seed + snapshot.episode)
         self.clinician.reset(snapshot.observation)
         self._intent["probe"].engage(DOCK_POSES["probe"], snapshot.probe_target)
