@@ -107,10 +107,9 @@ class SimFollowerBackend(FollowerBackend):
 
     def calibrate(self) -> BaseToBaseCalibration:
         """Hand-eye calibration of both wrist cameras against the scene's board, then the
-        base-to-base chain; the episode restarts from its seed afterwards."""
-        calibration = calibrate_in_sim(self.sim.scene)
-        self.sim.reset(self.seed)
-        return calibration
+        base-to-base chain. The rig restores the scene; `use_calibration` then restarts the
+        episode with the result."""
+        return calibrate_in_sim(self.sim.scene)
 
     def use_calibration(self, calibration: BaseToBaseCalibration) -> None:
         self.sim.use_calibration(calibration.fr3_T_panda)

@@ -26,7 +26,7 @@ from lerobot_daiss.robots import follower_link
 from lerobot_daiss.teleoperators.config_daiss_leader import TOOL_NAMES, DaissLeaderConfig
 from lerobot_daiss.teleoperators.engagement import ArmEngagement, EngagementState
 from lerobot_daiss.teleoperators.ndi_tracker import NO_SAMPLE, TrackerReading
-from lerobot_daiss.teleoperators.tracker_log import TrackerLogWriter
+from lerobot_daiss.teleoperators.tracker_log import ReplayTracker, TrackerLogWriter
 
 logger = logging.getLogger(__name__)
 
@@ -95,8 +95,6 @@ class DaissLeader(Teleoperator):
             reader.connect()
             source = reader
         elif c.backend == "replay":
-            from lerobot_daiss.teleoperators.tracker_log import ReplayTracker
-
             source = ReplayTracker(c.replay_path, list(TOOL_NAMES))
         else:
             from lerobot_daiss.teleoperators.simulated_operator import SimulatedOperator
