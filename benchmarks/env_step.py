@@ -33,8 +33,8 @@ import numpy as np
 
 import lerobot_daiss.envs  # noqa: F401
 from lerobot_daiss import procedure_monitor
+from lerobot_daiss.clinician.scripted_clinician import ScriptedClinician, Step
 from lerobot_daiss.envs import ENV_ID
-from lerobot_daiss.sim.expert import ScriptedClinician, Step
 
 MAX_LEAD_IN = 450
 """Most clinician steps (30 s at 15 Hz) allowed to reach the pressed, scanning probe."""

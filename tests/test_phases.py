@@ -4,14 +4,14 @@ import numpy as np
 import pytest
 
 from lerobot_daiss.geometry import Pose, quaternion
-from lerobot_daiss.phases import Phase, PhaseTracker, PhaseTrackerConfig
-from lerobot_daiss.ultrasound_features import (
+from lerobot_daiss.perception.ultrasound_features import (
     NEEDLE_NOT_VISIBLE,
     TARGET_NOT_VISIBLE,
     ContactEstimate,
     TargetDetection,
     UltrasoundFeatures,
 )
+from lerobot_daiss.phases import Phase, PhaseTracker, PhaseTrackerConfig
 
 DT = 1 / 15
 DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # tool +z down; probe +y (plane normal) = -y world

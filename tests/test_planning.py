@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 
 from lerobot_daiss.geometry import Pose
+from lerobot_daiss.perception.ultrasound_features import TARGET_NOT_VISIBLE, TargetDetection
 from lerobot_daiss.planning import NeedlePlanner, PlannerConfig
-from lerobot_daiss.ultrasound_features import TARGET_NOT_VISIBLE, TargetDetection
 
 DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # probe x = world x, probe z (beam) = world -z
 SURFACE = 0.1

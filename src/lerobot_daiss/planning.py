@@ -20,7 +20,7 @@ import numpy as np
 from lerobot_daiss.geometry.pose import Pose
 from lerobot_daiss.geometry.quaternion import to_matrix
 from lerobot_daiss.geometry.transform import as_position
-from lerobot_daiss.ultrasound_features import TargetDetection, image_point_to_frame
+from lerobot_daiss.perception.ultrasound_features import TargetDetection, image_point_to_frame
 
 
 @dataclass

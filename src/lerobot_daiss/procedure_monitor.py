@@ -10,19 +10,28 @@ identical ``observation.state`` vectors for identical measurements.
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import NamedTuple
 
 import numpy as np
 
 from lerobot_daiss import features
 from lerobot_daiss.geometry import Pose, check_rigid_transform, quaternion
-from lerobot_daiss.phases import Phase, PhaseTracker, PhaseTrackerConfig
-from lerobot_daiss.planning import NeedlePlan, NeedlePlanner, PlannerConfig
-from lerobot_daiss.ultrasound_features import (
+from lerobot_daiss.perception.ultrasound_features import (
     ImagingGeometry,
     UltrasoundFeatures,
     extract_features,
 )
+from lerobot_daiss.phases import Phase, PhaseTracker, PhaseTrackerConfig
+from lerobot_daiss.planning import NeedlePlan, NeedlePlanner, PlannerConfig
+
+
+@dataclass
+class MonitorConfig:
+    """Settings of the procedure monitor (``--robot.monitor.*``)."""
+
+    tracker: PhaseTrackerConfig = field(default_factory=PhaseTrackerConfig)
+    planner: PlannerConfig = field(default_factory=PlannerConfig)
 
 
 class ProcedureState(NamedTuple):
@@ -38,15 +47,11 @@ class ProcedureState(NamedTuple):
 class ProcedureMonitor:
     """Phase tracker + needle planner over one episode; `update` once per frame."""
 
-    def __init__(
-        self,
-        imaging: ImagingGeometry,
-        tracker: PhaseTrackerConfig | None = None,
-        planner: PlannerConfig | None = None,
-    ):
+    def __init__(self, imaging: ImagingGeometry, config: MonitorConfig | None = None):
         self.imaging = imaging
-        self.tracker = PhaseTracker(tracker)
-        self._planner_config = planner or PlannerConfig()
+        self.config = config or MonitorConfig()
+        self.tracker = PhaseTracker(self.config.tracker)
+        self._planner_config = self.config.planner
         self.planner: NeedlePlanner | None = None
         self._fr3_T_panda = np.eye(4)
 

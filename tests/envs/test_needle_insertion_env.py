@@ -6,11 +6,12 @@ import lerobot_daiss.envs  # noqa: F401  (registers the gym id)
 from lerobot_daiss import features
 from lerobot_daiss.envs import ENV_ID
 from lerobot_daiss.phases import Phase
+from lerobot_daiss.sim.config_simulation import SimulationConfig
 
 
 @pytest.fixture(scope="module")
 def env():
-    env = gym.make(ENV_ID, episode_length=20, disable_env_checker=True)
+    env = gym.make(ENV_ID, simulation=SimulationConfig(episode_s=20 / 15), disable_env_checker=True)
     yield env
     env.close()
 
@@ -94,7 +95,12 @@ def test_bad_inputs_raise(env):
 
 
 def test_blank_ultrasound_only_hides_the_image_from_the_policy():
-    env = gym.make(ENV_ID, episode_length=5, blank_ultrasound=True, disable_env_checker=True)
+    env = gym.make(
+        ENV_ID,
+        simulation=SimulationConfig(episode_s=5 / 15),
+        blank_ultrasound=True,
+        disable_env_checker=True,
+    )
     obs, _ = env.reset(seed=1)
     assert obs["pixels"]["ultrasound"].max() == 0
     assert env.unwrapped.sim.monitor is not None

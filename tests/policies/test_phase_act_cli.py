@@ -119,7 +119,7 @@ def test_lerobot_train_then_load(dataset_root, tmp_path):
             f"--policy.path={checkpoint}",
             "--policy.device=cpu",
             "--env.type=daiss",
-            "--env.episode_length=10",
+            "--env.sim.episode_s=0.667",
             "--eval.n_episodes=1",
             "--eval.batch_size=1",
             f"--output_dir={tmp_path / 'eval'}",

@@ -11,7 +11,7 @@ import pytest
 
 from lerobot_daiss.control import TargetQueue
 from lerobot_daiss.geometry import Pose, quaternion
-from lerobot_daiss.robots.config_arm_driver import FrankaArmConfig
+from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
 
 CONTROL_RATE = 100.0
 """Hz at which the driver tests stream targets."""

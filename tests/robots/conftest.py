@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from arm_checks import SIM_HOST, fr3_config
 
-from lerobot_daiss.robots.franky_driver import FrankyArmDriver
+from lerobot_daiss.robots.franka.franky_driver import FrankyArmDriver
 
 FCI_PORT = 1337
 SERVER_START_TIMEOUT = 60.0

@@ -8,9 +8,9 @@ import cv2
 import numpy as np
 import pytest
 
+from lerobot_daiss.perception.ultrasound_features import frame_point_to_image, image_point_to_frame
 from lerobot_daiss.sim.phantom import Label, PhantomSpec, Sphere
 from lerobot_daiss.sim.ultrasound import ScannerSettings, UltrasoundSimulator
-from lerobot_daiss.ultrasound_features import frame_point_to_image, image_point_to_frame
 
 BEAM_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 """Probe pointing straight down: array along +x, elevation along -y, beam along -z."""

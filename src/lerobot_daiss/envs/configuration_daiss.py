@@ -9,6 +9,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
 from lerobot_daiss import features
+from lerobot_daiss.sim.config_simulation import SimulationConfig
 
 GYM_NAMESPACE = "lerobot_daiss"
 TASK = "NeedleInsertion-v0"
@@ -17,30 +18,26 @@ TASK = "NeedleInsertion-v0"
 @EnvConfig.register_subclass("daiss")
 @dataclass
 class DaissEnvConfig(EnvConfig):
-    """``lerobot-eval --env.type=daiss``; 15 Hz policy rate, episodes of at most 45 s."""
+    """``lerobot-eval --env.type=daiss``: the simulated procedure at 15 Hz.
+
+    ``--env.sim.*`` sets the simulation (image sizes, ``episode_s``: 45 s by default).
+    """
 
     task: str | None = TASK
     fps: int = 15
-    episode_length: int = 675
-    camera_height: int = 96
-    camera_width: int = 128
-    ultrasound_height: int = 128
-    ultrasound_width: int = 128
+    sim: SimulationConfig = field(default_factory=SimulationConfig)
     blank_ultrasound: bool = False
     """Zero the ultrasound image the policy sees (ablation)."""
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 
     def __post_init__(self):
-        if self.fps != 15:
-            raise ValueError(f"the DAISS simulation runs its policy at 15 Hz, got fps={self.fps}")
-        cam = (self.camera_height, self.camera_width, 3)
-        shapes = {
-            "ultrasound": (self.ultrasound_height, self.ultrasound_width, 3),
-            "probe_wrist": cam,
-            "needle_wrist": cam,
-            "overhead": cam,
-        }
+        if self.fps != self.sim.policy_rate_hz:
+            raise ValueError(
+                f"fps ({self.fps}) must equal the simulation's policy rate "
+                f"({self.sim.policy_rate_hz} Hz, --env.sim.policy_rate_hz)"
+            )
+        shapes = self.sim.image_shapes()
         self.features = {
             ACTION: PolicyFeature(type=FeatureType.ACTION, shape=(len(features.action_names()),)),
             "agent_pos": PolicyFeature(
@@ -64,10 +61,12 @@ class DaissEnvConfig(EnvConfig):
     @property
     def gym_kwargs(self) -> dict:
         return {
-            "episode_length": self.episode_length,
-            "camera_height": self.camera_height,
-            "camera_width": self.camera_width,
-            "ultrasound_height": self.ultrasound_height,
-            "ultrasound_width": self.ultrasound_width,
+            "simulation": self.sim,
             "blank_ultrasound": self.blank_ultrasound,
+            "max_episode_steps": self.sim.episode_steps,
         }
+
+    @property
+    def episode_length(self) -> int:
+        """Longest episode in policy steps (``--env.sim.episode_s`` × fps)."""
+        return self.sim.episode_steps

@@ -28,7 +28,8 @@ from gymnasium import spaces
 
 from lerobot_daiss import features
 from lerobot_daiss.phases import Phase
-from lerobot_daiss.sim.simulation import DaissSimulation, Observation, SimulationConfig, check_seed
+from lerobot_daiss.sim.config_simulation import SimulationConfig, check_seed
+from lerobot_daiss.sim.simulation import DaissSimulation, Observation
 
 
 class NeedleInsertionEnv(gym.Env):
@@ -36,42 +37,25 @@ class NeedleInsertionEnv(gym.Env):
 
     def __init__(
         self,
-        episode_length: int = 675,
-        camera_height: int = 96,
-        camera_width: int = 128,
-        ultrasound_height: int = 128,
-        ultrasound_width: int = 128,
+        simulation: SimulationConfig | None = None,
         blank_ultrasound: bool = False,
         render_mode: str = "rgb_array",
     ):
-        """``episode_length`` in policy steps (675 = 45 s at 15 Hz); ``blank_ultrasound``
-        zeroes the ultrasound image the policy sees (the image-ablation experiment; the
-        phase tracker and planner still see the real image)."""
-        if episode_length < 1:
-            raise ValueError(f"episode_length must be at least 1 step, got {episode_length}")
-        self.sim = DaissSimulation(
-            SimulationConfig(
-                camera_height=camera_height,
-                camera_width=camera_width,
-                ultrasound_height=ultrasound_height,
-                ultrasound_width=ultrasound_width,
-            )
-        )
-        self.episode_length = int(episode_length)
+        """``simulation``: rates, image sizes and episode length (its `episode_steps`
+        truncates an episode); ``blank_ultrasound`` zeroes the ultrasound image the policy
+        sees (the image-ablation experiment; the phase tracker and planner still see the
+        real image)."""
+        self.sim = DaissSimulation(simulation or SimulationConfig())
+        self.episode_length = self.sim.config.episode_steps
         self.blank_ultrasound = bool(blank_ultrasound)
         self.render_mode = render_mode
         self.metadata = {**self.metadata, "render_fps": int(self.sim.config.policy_rate_hz)}
-        cam = spaces.Box(0, 255, (camera_height, camera_width, 3), np.uint8)
         self.observation_space = spaces.Dict(
             {
                 "pixels": spaces.Dict(
                     {
-                        "ultrasound": spaces.Box(
-                            0, 255, (ultrasound_height, ultrasound_width, 3), np.uint8
-                        ),
-                        "probe_wrist": cam,
-                        "needle_wrist": cam,
-                        "overhead": cam,
+                        name: spaces.Box(0, 255, shape, np.uint8)
+                        for name, shape in self.sim.config.image_shapes().items()
                     }
                 ),
                 "agent_pos": spaces.Box(

@@ -15,10 +15,9 @@ from lerobot.robots.config import RobotConfig
 
 from lerobot_daiss import features
 from lerobot_daiss.control import CommandPathConfig
-from lerobot_daiss.phases import PhaseTrackerConfig
-from lerobot_daiss.planning import PlannerConfig
-from lerobot_daiss.robots.config_arm_driver import FrankaArmConfig
-from lerobot_daiss.sim.simulation import MAX_SEED, SimulationConfig
+from lerobot_daiss.procedure_monitor import MonitorConfig
+from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
+from lerobot_daiss.sim.config_simulation import MAX_SEED, SimulationConfig
 
 BACKENDS = ("sim", "franka")
 
@@ -63,8 +62,8 @@ class DaissFollowerConfig(RobotConfig):
     """Lateral width (m) the ultrasound image's columns span (the probe's aperture)."""
     ultrasound_depth_m: float = 0.060
     """Depth (m) the ultrasound image's rows span."""
-    tracker: PhaseTrackerConfig = field(default_factory=PhaseTrackerConfig)
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
+    monitor: MonitorConfig = field(default_factory=MonitorConfig)
+    """Phase tracker, needle planner and ultrasound detector of the real system."""
     calibration_views: int = 12
     """Franka calibration: board views per arm (hand-eye needs rotation between views)."""
     board_inner_corners: list[int] = field(default_factory=lambda: [8, 5])

@@ -40,7 +40,7 @@ def make_follower_backend(config: DaissFollowerConfig) -> FollowerBackend:
         from lerobot_daiss.robots.sim_follower_backend import SimFollowerBackend
 
         return SimFollowerBackend(config)
-    from lerobot_daiss.robots.franka_follower_backend import FrankaFollowerBackend
+    from lerobot_daiss.robots.franka.franka_follower_backend import FrankaFollowerBackend
 
     return FrankaFollowerBackend(config)
 

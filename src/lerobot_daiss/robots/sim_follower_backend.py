@@ -20,7 +20,8 @@ from lerobot_daiss.geometry import Pose
 from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
 from lerobot_daiss.robots.follower_backend import FollowerBackend, FollowerFrame
 from lerobot_daiss.sim.calibration_rig import calibrate_in_sim
-from lerobot_daiss.sim.simulation import MAX_SEED, DaissSimulation
+from lerobot_daiss.sim.config_simulation import MAX_SEED
+from lerobot_daiss.sim.simulation import DaissSimulation
 
 logger = logging.getLogger(__name__)
 

@@ -16,84 +16,22 @@ Ground truth (needle tip vs. lesion) is used only for scoring, in `score()`.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from lerobot_daiss import features
-from lerobot_daiss.control import CommandPathConfig, DualArmCommandPipeline
+from lerobot_daiss.control import DualArmCommandPipeline
 from lerobot_daiss.geometry import Pose, check_rigid_transform, quaternion
-from lerobot_daiss.phases import Phase, PhaseTrackerConfig
-from lerobot_daiss.planning import NeedlePlan, PlannerConfig
+from lerobot_daiss.perception.ultrasound_features import UltrasoundFeatures
+from lerobot_daiss.phases import Phase
+from lerobot_daiss.planning import NeedlePlan
 from lerobot_daiss.procedure_monitor import ProcedureMonitor
 from lerobot_daiss.sim.cartesian_controller import CartesianController
+from lerobot_daiss.sim.config_simulation import SimulationConfig, check_seed
 from lerobot_daiss.sim.phantom import PhantomSpec
 from lerobot_daiss.sim.scene import CAMERA_NAMES, DaissScene
 from lerobot_daiss.sim.ultrasound import UltrasoundSimulator
-from lerobot_daiss.ultrasound_features import UltrasoundFeatures
-
-MAX_SEED = 2**32 - 1
-
-
-@dataclass
-class SimulationConfig:
-    """Rates, image sizes and safety settings of the simulated system (SI units)."""
-
-    policy_rate_hz: float = 15.0
-    control_rate_hz: float = 60.0
-    """Rate of the target queue and the IK; a multiple of the policy rate."""
-    camera_height: int = 96
-    camera_width: int = 128
-    ultrasound_height: int = 128
-    ultrasound_width: int = 128
-    contact_force_n: float = 0.3
-    """Probe force on the gel (N) from which the ultrasound is acoustically coupled."""
-    prior_error_m: tuple[float, float] = (0.003, 0.006)
-    """Range of the pre-operative target estimate's error (m): a random direction."""
-    max_linear_speed: float = 0.25
-    """Target-queue speed caps (m/s, rad/s), below Franka's limits."""
-    max_angular_speed: float = 1.0
-    collision_radius: float = 0.02
-    collision_clearance: float = 0.01
-    probe_segment: tuple[tuple[float, ...], ...] = ((0.0, 0.0, -0.02), (0.0, 0.0, -0.2))
-    """Probe cylinder's centre segment in the probe tool-tip frame: probe body to hand."""
-    needle_segment: tuple[tuple[float, ...], ...] = ((0.0, 0.0, -0.13), (0.0, 0.0, -0.3))
-    """Needle cylinder's centre segment in the needle tool-tip frame: holder to hand."""
-    workspace_world: tuple[tuple[float, ...], tuple[float, ...]] = (
-        (0.3, -0.25, 0.02),
-        (0.8, 0.3, 0.45),
-    )
-    """Box (world = FR3 base frame, m) both tool tips must stay in; each arm gets the box
-    of its corners in its own base frame."""
-    tracker: PhaseTrackerConfig = field(default_factory=PhaseTrackerConfig)
-    planner: PlannerConfig = field(default_factory=PlannerConfig)
-
-    def __post_init__(self) -> None:
-        ratio = self.control_rate_hz / self.policy_rate_hz
-        if not (self.policy_rate_hz > 0 and ratio >= 1 and abs(ratio - round(ratio)) < 1e-9):
-            raise ValueError(
-                f"control_rate_hz ({self.control_rate_hz}) must be a whole multiple of "
-                f"policy_rate_hz ({self.policy_rate_hz})"
-            )
-        for name in ("camera_height", "camera_width", "ultrasound_height", "ultrasound_width"):
-            if int(getattr(self, name)) < 16:
-                raise ValueError(f"{name} must be at least 16 pixels, got {getattr(self, name)}")
-
-    def command_path(self) -> CommandPathConfig:
-        """The command path's settings (speed caps, workspace, collision cylinders)."""
-        return CommandPathConfig(
-            self.max_linear_speed,
-            self.max_angular_speed,
-            self.workspace_world,
-            self.collision_radius,
-            self.collision_clearance,
-            self.probe_segment,
-            self.needle_segment,
-        )
-
-    @property
-    def ticks_per_step(self) -> int:
-        return round(self.control_rate_hz / self.policy_rate_hz)
 
 
 @dataclass(frozen=True)
@@ -105,15 +43,6 @@ class Observation:
     phase: Phase
     plan: NeedlePlan
     ultrasound: UltrasoundFeatures
-
-
-def check_seed(seed) -> int:
-    """A seed usable by NumPy and MuJoCo-side randomisation; ValueError otherwise."""
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer):
-        raise ValueError(f"seed must be an integer in [0, {MAX_SEED}], got {seed!r}")
-    if not 0 <= int(seed) <= MAX_SEED:
-        raise ValueError(f"seed must be an integer in [0, {MAX_SEED}], got {seed}")
-    return int(seed)
 
 
 class DaissSimulation:
@@ -164,7 +93,7 @@ class DaissSimulation:
         prior_phantom = self.phantom.target_centre + rng.uniform(*c.prior_error_m) * direction
         prior = world_T_phantom[:3, :3] @ prior_phantom + world_T_phantom[:3, 3]
         if self.monitor is None:
-            self.monitor = ProcedureMonitor(self.ultrasound.geometry, c.tracker, c.planner)
+            self.monitor = ProcedureMonitor(self.ultrasound.geometry, c.monitor)
         self.monitor.reset(prior, float(world_T_phantom[2, 3]), self.fr3_T_panda)
         probe, needle = self.measured_tool_poses()
         self.pipeline = self._make_pipeline(probe, needle)
@@ -181,7 +110,7 @@ class DaissSimulation:
 
     def _make_pipeline(self, probe: Pose, needle: Pose) -> DualArmCommandPipeline:
         c = self.config
-        return c.command_path().build(
+        return c.command_path.build(
             probe, needle, self.fr3_T_panda, c.control_rate_hz, c.policy_rate_hz
         )
 

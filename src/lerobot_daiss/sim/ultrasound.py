@@ -10,7 +10,7 @@ log-compress to 8 bits. The model works in baseband (I/Q): the envelope of the b
 complex scatterer field is Rayleigh-distributed, as fully developed speckle is.
 
 Poses are tool-tip poses of the probe in the phantom frame (see
-:mod:`lerobot_daiss.sim.phantom` and :mod:`lerobot_daiss.ultrasound_features`).
+:mod:`lerobot_daiss.sim.phantom` and :mod:`lerobot_daiss.perception.ultrasound_features`).
 """
 
 from __future__ import annotations
@@ -22,8 +22,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from lerobot_daiss.perception.ultrasound_features import ImagingGeometry, check_probe_pose
 from lerobot_daiss.sim.phantom import AcousticProperties, Label, PhantomSpec
-from lerobot_daiss.ultrasound_features import ImagingGeometry, check_probe_pose
 
 _HASH_OFFSET = float(1 << 13)
 """Added to (float32) cell indices so that truncation floors them; covers ±8192 cells."""

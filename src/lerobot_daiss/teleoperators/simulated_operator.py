@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from lerobot_daiss.clinician.scripted_clinician import ScriptedClinician
 from lerobot_daiss.control.reference_mapping import ReferenceMapping
 from lerobot_daiss.geometry import Pose
 from lerobot_daiss.robots.follower_link import FollowerSnapshot
-from lerobot_daiss.sim.expert import ScriptedClinician
 from lerobot_daiss.teleoperators.config_daiss_leader import TOOL_NAMES, DaissLeaderConfig
 from lerobot_daiss.teleoperators.ndi_tracker import TrackerReading
 from lerobot_daiss.teleoperators.simulated_tracker import SimulatedTracker

@@ -42,9 +42,7 @@ import math
 
 import numpy as np
 
-from lerobot_daiss.geometry import Pose, quaternion
-from lerobot_daiss.sim.simulation import SimulationConfig
-from lerobot_daiss.sim.tracking_eval import (
+from lerobot_daiss.evaluation.tracking_eval import (
     ARMS,
     COMMAND_RATE_HZ,
     LEADER_HOME,
@@ -54,6 +52,8 @@ from lerobot_daiss.sim.tracking_eval import (
     minimum_jerk,
     rotvec_quaternion,
 )
+from lerobot_daiss.geometry import Pose, quaternion
+from lerobot_daiss.sim.config_simulation import SimulationConfig
 from lerobot_daiss.teleoperators.simulated_tracker import SimulatedTrackerConfig
 
 KINDS = ("crossover", "probe_sweep", "needle_sweep", "excursion")
@@ -173,9 +173,15 @@ def run_manoeuvres(
     sim_config = (
         nominal
         if gate
-        else dataclasses.replace(nominal, collision_radius=0.0, collision_clearance=0.0)
+        else dataclasses.replace(
+            nominal,
+            command_path=dataclasses.replace(
+                nominal.command_path, collision_radius=0.0, collision_clearance=0.0
+            ),
+        )
     )
-    threshold = 2.0 * nominal.collision_radius + nominal.collision_clearance
+    path = nominal.command_path
+    threshold = 2.0 * path.collision_radius + path.collision_clearance
     rig = TeleopRig(seed, tracker_config or SimulatedTrackerConfig(seed=seed), sim_config)
     pipeline, sim = rig.pipeline, rig.sim
     gate_ = pipeline.gate
@@ -237,7 +243,7 @@ def run_manoeuvres(
     return {
         "collisions": int(sim.collisions),
         "collision_manoeuvres": collision_manoeuvres,
-        "min_clearance_mm": 1e3 * (min_distance - 2.0 * nominal.collision_radius),
+        "min_clearance_mm": 1e3 * (min_distance - 2.0 * nominal.command_path.collision_radius),
         "blocked_commands": int(gate_.blocked_count),
         "clamped_commands": int(pipeline.clamped_commands),
         "manoeuvres": n_manoeuvres,
@@ -248,8 +254,8 @@ def run_manoeuvres(
         "max_workspace_overshoot_mm": 1e3 * max_overshoot,
         "stuck_manoeuvres": stuck,
         "gate": gate,
-        "radius_mm": 1e3 * nominal.collision_radius,
-        "clearance_mm": 1e3 * nominal.collision_clearance,
+        "radius_mm": 1e3 * nominal.command_path.collision_radius,
+        "clearance_mm": 1e3 * nominal.command_path.collision_clearance,
     }
 
 

@@ -2,8 +2,8 @@ import json
 
 import pytest
 
-from lerobot_daiss.sim import safety_eval
-from lerobot_daiss.sim.safety_eval import run_manoeuvres
+from lerobot_daiss.evaluation import safety_eval
+from lerobot_daiss.evaluation.safety_eval import run_manoeuvres
 
 KEYS = {
     "collisions",

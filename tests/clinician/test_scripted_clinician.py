@@ -5,9 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from lerobot_daiss.geometry import quaternion
-from lerobot_daiss.phases import Phase
-from lerobot_daiss.sim.expert import (
+from lerobot_daiss.clinician.scripted_clinician import (
     ClinicianConfig,
     ScriptedClinician,
     lesion_at_plan,
@@ -15,10 +13,13 @@ from lerobot_daiss.sim.expert import (
     needle_plane_offset,
     nominal_fr3_T_panda,
 )
-from lerobot_daiss.sim.expert_eval import run_episode, summarize
+from lerobot_daiss.evaluation.expert_eval import run_episode, summarize
+from lerobot_daiss.geometry import quaternion
+from lerobot_daiss.perception.ultrasound_features import TargetDetection, image_point_to_frame
+from lerobot_daiss.phases import Phase
+from lerobot_daiss.sim.config_simulation import SimulationConfig
 from lerobot_daiss.sim.phantom import PhantomSpec
-from lerobot_daiss.sim.simulation import DaissSimulation, SimulationConfig
-from lerobot_daiss.ultrasound_features import TargetDetection, image_point_to_frame
+from lerobot_daiss.sim.simulation import DaissSimulation
 
 SMALL_LESION_SEED = 22
 """A 4.5 mm lesion: the final view beside the needle must cut it near its centre."""

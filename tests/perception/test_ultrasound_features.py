@@ -7,9 +7,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from lerobot_daiss.sim.phantom import PhantomSpec
-from lerobot_daiss.sim.ultrasound import UltrasoundSimulator
-from lerobot_daiss.ultrasound_features import (
+from lerobot_daiss.perception.ultrasound_features import (
     NEEDLE_NOT_VISIBLE,
     ImagingGeometry,
     NeedleDetection,
@@ -22,6 +20,8 @@ from lerobot_daiss.ultrasound_features import (
     image_point_to_frame,
     needle_shadow_mask,
 )
+from lerobot_daiss.sim.phantom import PhantomSpec
+from lerobot_daiss.sim.ultrasound import UltrasoundSimulator
 
 BEAM_DOWN = np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]])
 """Probe pointing straight down: array along +x, elevation along -y, beam along -z."""

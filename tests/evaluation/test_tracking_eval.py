@@ -4,8 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from lerobot_daiss.sim import tracking_eval
-from lerobot_daiss.sim.tracking_eval import crossing_time, minimum_jerk
+from lerobot_daiss.evaluation import tracking_eval
+from lerobot_daiss.evaluation.tracking_eval import crossing_time, minimum_jerk
 
 KEYS = {
     "position_error_mm_mean",

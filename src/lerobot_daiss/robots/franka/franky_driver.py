@@ -23,8 +23,8 @@ import time
 
 import numpy as np
 
-from lerobot_daiss.robots.arm_driver import ArmConnectionError, ArmDriver, ArmMotionError
-from lerobot_daiss.robots.config_arm_driver import FrankaArmConfig
+from lerobot_daiss.robots.franka.arm_driver import ArmConnectionError, ArmDriver, ArmMotionError
+from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
 
 FEEDFORWARD_MAX_GAP = 0.05
 """Targets further apart than this (s) get no velocity feed-forward (the stream paused)."""

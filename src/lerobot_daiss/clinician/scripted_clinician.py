@@ -1,6 +1,6 @@
 """A scripted clinician: completes a DAISS procedure from observations only.
 
-`ScriptedClinician.act` maps one `Observation` (measured tool-tip poses, phase, plan and
+`ScriptedClinician.act` maps one `ProcedureState` (measured tool-tip poses, phase, plan and
 the ultrasound image features) to the 14-D action, like a sonographer and an
 interventionalist working together. It never reads simulator ground truth. Steps:
 
@@ -38,9 +38,9 @@ from enum import Enum, auto
 import numpy as np
 
 from lerobot_daiss.geometry import invert_transform, make_transform, quaternion, slerp
+from lerobot_daiss.perception.ultrasound_features import frame_point_to_image, image_point_to_frame
 from lerobot_daiss.phases import Phase
-from lerobot_daiss.sim.simulation import Observation
-from lerobot_daiss.ultrasound_features import frame_point_to_image, image_point_to_frame
+from lerobot_daiss.procedure_monitor import ProcedureState
 
 
 def nominal_fr3_T_panda() -> np.ndarray:
@@ -163,7 +163,7 @@ def needle_plane_offset(measured_radius: float, config: ClinicianConfig) -> floa
     return c.needle_clearance - float(np.clip(view_offset, c.min_view_offset, c.needle_clearance))
 
 
-def lesion_at_plan(obs: Observation, max_distance: float) -> bool:
+def lesion_at_plan(obs: ProcedureState, max_distance: float) -> bool:
     """Whether the image of ``obs`` shows the lesion where the plan puts it: a target
     detection within ``max_distance`` (m, in the image plane) of the planned target's image
     position, from the measured probe pose; a dark patch elsewhere does not count."""
@@ -264,7 +264,7 @@ class ScriptedClinician:
 
     # -- episode ----------------------------------------------------------------------
 
-    def reset(self, first_obs: Observation) -> None:
+    def reset(self, first_obs: ProcedureState) -> None:
         """Start an episode from its first observation; draws this episode's style."""
         c = self.config
         self.probe_speed_factor = self.rng.uniform(*c.speed_factor_range)
@@ -304,7 +304,7 @@ class ScriptedClinician:
         held = self._hold_count * self.dt / self.config.final_hold_s
         return self.step == Step.FINISHED and (held >= 3 or (held >= 1 and self._target_visible))
 
-    def act(self, obs: Observation) -> np.ndarray:
+    def act(self, obs: ProcedureState) -> np.ndarray:
         """The 14-D action: probe target pose (FR3 base) then needle target pose (Panda
         base), each ``x y z qw qx qy qz``."""
         match = max(self.config.target_match_distance, self._section_radius)
@@ -317,7 +317,7 @@ class ScriptedClinician:
 
     # -- observation helpers ------------------------------------------------------------
 
-    def _measured(self, obs: Observation) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
+    def _measured(self, obs: ProcedureState) -> tuple[tuple[np.ndarray, np.ndarray], ...]:
         """Measured ``(position, quat)`` of the probe and the needle, both in FR3 base."""
         probe_p, probe_q = obs.state[0:3].astype(float), obs.state[3:7].astype(float)
         needle_p, needle_q = obs.state[7:10].astype(float), obs.state[10:14].astype(float)
@@ -343,7 +343,7 @@ class ScriptedClinician:
 
     # -- the procedure --------------------------------------------------------------------
 
-    def _advance(self, obs: Observation) -> None:
+    def _advance(self, obs: ProcedureState) -> None:
         c = self.config
         probe_step = c.travel_speed * self.probe_speed_factor * self.dt
         scan_step = c.scan_speed * self.probe_speed_factor * self.dt
@@ -491,7 +491,7 @@ class ScriptedClinician:
         elif self.step == Step.FINISHED:
             self._hold_count += 1
 
-    def _record_sighting(self, obs: Observation, probe_p: np.ndarray, elevation: np.ndarray):
+    def _record_sighting(self, obs: ProcedureState, probe_p: np.ndarray, elevation: np.ndarray):
         """Note a plausible lesion detection at the probe's sweep elevation; returns that
         elevation ``s`` (m from the scan centre)."""
         s = float((probe_p - self._scan_centre) @ elevation)
@@ -540,7 +540,7 @@ class ScriptedClinician:
         offset = float(np.mean(lateral[near])) if near.any() else float(lateral[best])
         self._view_goal = self._scan_centre + centre * elevation + offset * lateral_axis
 
-    def _remaining(self, obs: Observation, needle_tip: np.ndarray) -> float:
+    def _remaining(self, obs: ProcedureState, needle_tip: np.ndarray) -> float:
         """Distance (m) left along the insertion direction from the tip to the target.
 
         Tip from the image when the needle is visible (mapped to FR3 base with the measured

@@ -16,9 +16,9 @@ from lerobot_daiss import features
 from lerobot_daiss.control import CommandPathConfig
 from lerobot_daiss.control.calibration import BaseToBaseCalibration
 from lerobot_daiss.geometry import make_transform, quaternion
-from lerobot_daiss.robots.config_arm_driver import FrankaArmConfig
 from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
 from lerobot_daiss.robots.daiss_follower import DaissFollower
+from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
 
 pytestmark = pytest.mark.timeout(120)
 

@@ -40,7 +40,8 @@ from scipy.spatial.transform import Rotation
 
 from lerobot_daiss.control import ReferenceMapping
 from lerobot_daiss.geometry import Pose, quaternion, slerp
-from lerobot_daiss.sim.simulation import DaissSimulation, SimulationConfig
+from lerobot_daiss.sim.config_simulation import SimulationConfig
+from lerobot_daiss.sim.simulation import DaissSimulation
 from lerobot_daiss.teleoperators.simulated_tracker import (
     SimulatedTracker,
     SimulatedTrackerConfig,

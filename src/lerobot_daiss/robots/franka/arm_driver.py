@@ -28,7 +28,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from lerobot_daiss.geometry import Pose, invert_transform, pose_to_transform, transform_to_pose
-from lerobot_daiss.robots.config_arm_driver import FrankaArmConfig
+from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
 
 logger = logging.getLogger(__name__)
 
@@ -336,9 +336,9 @@ class ArmDriver(ABC):
 def make_arm_driver(config: FrankaArmConfig, name: str) -> ArmDriver:
     """The driver for ``config.model``: franky for the FR3, panda-python for the Panda."""
     if config.model == "fr3":
-        from lerobot_daiss.robots.franky_driver import FrankyArmDriver
+        from lerobot_daiss.robots.franka.franky_driver import FrankyArmDriver
 
         return FrankyArmDriver(config, name)
-    from lerobot_daiss.robots.panda_driver import PandaArmDriver
+    from lerobot_daiss.robots.franka.panda_driver import PandaArmDriver
 
     return PandaArmDriver(config, name)

@@ -23,8 +23,8 @@ from lerobot_daiss.control import (
     WorkspaceLimits,
 )
 from lerobot_daiss.geometry import Pose, make_transform, quaternion
-from lerobot_daiss.robots.arm_control_loop import DEFAULT_CONTROL_RATE, DualArmControlLoop
-from lerobot_daiss.robots.arm_driver import ArmConnectionError, ArmMotionError, ArmState
+from lerobot_daiss.robots.franka.arm_control_loop import DEFAULT_CONTROL_RATE, DualArmControlLoop
+from lerobot_daiss.robots.franka.arm_driver import ArmConnectionError, ArmMotionError, ArmState
 
 MAX_LINEAR_SPEED = 0.05
 """m/s, the target queues' cap in these tests."""

@@ -21,10 +21,14 @@ import pytest
 from arm_checks import SIM_HOST, flange_from_dh, hardware_ip, offset_goal, pose_errors, stream
 
 from lerobot_daiss.geometry import pose_to_transform, quaternion, transform_to_pose
-from lerobot_daiss.robots.arm_driver import ArmConnectionError, ArmMotionError, make_arm_driver
-from lerobot_daiss.robots.config_arm_driver import FrankaArmConfig
-from lerobot_daiss.robots.franky_driver import FrankyArmDriver
-from lerobot_daiss.robots.panda_driver import PandaArmDriver, import_panda_py
+from lerobot_daiss.robots.franka.arm_driver import (
+    ArmConnectionError,
+    ArmMotionError,
+    make_arm_driver,
+)
+from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
+from lerobot_daiss.robots.franka.franky_driver import FrankyArmDriver
+from lerobot_daiss.robots.franka.panda_driver import PandaArmDriver, import_panda_py
 
 panda_py = import_panda_py()  # with its controllers and libfranka submodules
 

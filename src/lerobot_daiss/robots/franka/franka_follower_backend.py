@@ -27,12 +27,12 @@ from lerobot_daiss.control.calibration import (
     observe_board,
 )
 from lerobot_daiss.geometry import Pose, pose_to_transform
+from lerobot_daiss.perception.ultrasound_features import ImagingGeometry
 from lerobot_daiss.procedure_monitor import ProcedureMonitor
-from lerobot_daiss.robots.arm_control_loop import DualArmControlLoop
-from lerobot_daiss.robots.arm_driver import make_arm_driver
 from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
 from lerobot_daiss.robots.follower_backend import FollowerBackend, FollowerFrame
-from lerobot_daiss.ultrasound_features import ImagingGeometry
+from lerobot_daiss.robots.franka.arm_control_loop import DualArmControlLoop
+from lerobot_daiss.robots.franka.arm_driver import make_arm_driver
 
 logger = logging.getLogger(__name__)
 
@@ -52,8 +52,7 @@ class FrankaFollowerBackend(FollowerBackend):
             ImagingGeometry(
                 int(us.height), int(us.width), config.ultrasound_width_m, config.ultrasound_depth_m
             ),
-            config.tracker,
-            config.planner,
+            config.monitor,
         )
         self.loop: DualArmControlLoop | None = None
         self.episode = 0

@@ -19,7 +19,7 @@ import time
 from lerobot_daiss.control.collision_gate import GateResult
 from lerobot_daiss.control.dual_arm import DualArmCommandPipeline, SubmitResult
 from lerobot_daiss.geometry import Pose
-from lerobot_daiss.robots.arm_driver import ArmDriver, ArmDriverError
+from lerobot_daiss.robots.franka.arm_driver import ArmDriver, ArmDriverError
 
 logger = logging.getLogger(__name__)
 

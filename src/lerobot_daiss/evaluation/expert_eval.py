@@ -15,16 +15,16 @@ import json
 import numpy as np
 from tqdm import tqdm
 
+from lerobot_daiss.clinician.scripted_clinician import ScriptedClinician
 from lerobot_daiss.phases import Phase
-from lerobot_daiss.sim.expert import ScriptedClinician
-from lerobot_daiss.sim.simulation import DaissSimulation, SimulationConfig
-
-MAX_STEPS = 675
-"""45 s at the 15 Hz policy rate."""
+from lerobot_daiss.sim.config_simulation import SimulationConfig
+from lerobot_daiss.sim.simulation import DaissSimulation
 
 
-def run_episode(sim: DaissSimulation, seed: int, max_steps: int = MAX_STEPS) -> dict:
-    """One episode with ``seed`` (simulation and clinician); returns its scores."""
+def run_episode(sim: DaissSimulation, seed: int, max_steps: int | None = None) -> dict:
+    """One episode with ``seed`` (simulation and clinician), at most ``max_steps`` policy
+    steps (the simulation's episode length by default); returns its scores."""
+    max_steps = sim.config.episode_steps if max_steps is None else max_steps
     obs = sim.reset(seed)
     expert = ScriptedClinician(seed, sim.fr3_T_panda)
     expert.reset(obs)

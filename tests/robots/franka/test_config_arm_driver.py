@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from lerobot_daiss.geometry import make_transform, quaternion
-from lerobot_daiss.robots.config_arm_driver import FrankaArmConfig
+from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
 
 pytestmark = pytest.mark.timeout(10)
 

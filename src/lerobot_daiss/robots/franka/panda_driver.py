@@ -23,8 +23,8 @@ import socket
 import numpy as np
 
 from lerobot_daiss.geometry import quaternion, slerp, transform_to_pose
-from lerobot_daiss.robots.arm_driver import ArmConnectionError, ArmDriver, ArmMotionError
-from lerobot_daiss.robots.config_arm_driver import FrankaArmConfig
+from lerobot_daiss.robots.franka.arm_driver import ArmConnectionError, ArmDriver, ArmMotionError
+from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
 
 LINK_ERROR_MARKERS = ("UDP", "TCP", "onnection", "etwork", "incorrect object size", "version")
 """Substrings of libfranka messages that mean the link (not a motion) failed."""

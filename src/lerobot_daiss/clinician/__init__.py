@@ -1,0 +1,6 @@
+"""The scripted clinician: a seeded expert that completes the procedure from observations.
+
+It is the operator behind the leader's ``sim`` backend and the expert the evaluations
+score; it reads what the system observes (`procedure_monitor.ProcedureState`), never
+simulator ground truth.
+"""
