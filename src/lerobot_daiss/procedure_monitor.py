@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 
 from lerobot_daiss import features
-from lerobot_daiss.geometry import Pose, check_rigid_transform, quaternion
+from lerobot_daiss.geometry import Pose, check_rigid_transform
 from lerobot_daiss.perception.ultrasound_features import (
     ImagingGeometry,
     UltrasoundFeatures,
@@ -71,11 +71,7 @@ class ProcedureMonitor:
 
     def needle_in_fr3(self, needle: Pose) -> Pose:
         """A pose in the Panda base frame expressed in the FR3 base frame."""
-        rot = self._fr3_T_panda[:3, :3]
-        return Pose(
-            rot @ needle.position + self._fr3_T_panda[:3, 3],
-            quaternion.from_matrix(rot @ quaternion.to_matrix(needle.quat)),
-        )
+        return needle.in_frame(self._fr3_T_panda)
 
     def update(
         self,

@@ -6,7 +6,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lerobot_daiss.geometry.quaternion import as_unit_quaternion
+from lerobot_daiss.geometry.quaternion import as_unit_quaternion, from_matrix, to_matrix
 from lerobot_daiss.geometry.transform import as_position
 
 
@@ -38,3 +38,11 @@ class Pose(NamedTuple):
     def as_vector(self) -> np.ndarray:
         """The 7 fields ``x y z qw qx qy qz``."""
         return np.concatenate((self.position, self.quat))
+
+    def in_frame(self, a_T_b) -> Pose:
+        """This pose, given in frame ``b``, expressed in frame ``a`` (``a_T_b``: 4×4 rigid
+        transform, m), e.g. a needle pose in the Panda base seen in the FR3 base with
+        ``fr3_T_panda``."""
+        a_T_b = np.asarray(a_T_b, dtype=float)
+        rot = a_T_b[:3, :3]
+        return Pose(rot @ self.position + a_T_b[:3, 3], from_matrix(rot @ to_matrix(self.quat)))
