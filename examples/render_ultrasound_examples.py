@@ -11,7 +11,7 @@ pixels are not square). Writes:
   reverberation echoes below it, acoustic shadow.
 * ``needle_crossing.png`` — a needle crossing the plane steeply: a bright dot.
 * ``elevation_sweep.png`` — the probe stepping across the lesion (128×128, as the policy
-  sees it), with what :mod:`lerobot_daiss.perception.ultrasound_features` detects in each frame.
+  sees it), with what :mod:`lerobot_daiss.perception` detects in each frame.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from lerobot_daiss.perception.ultrasound_features import ImagingGeometry, extract_features
+from lerobot_daiss.perception import ImagingGeometry, extract_features
 from lerobot_daiss.sim.phantom import PhantomSpec
 from lerobot_daiss.sim.ultrasound import UltrasoundSimulator
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from lerobot_daiss.geometry import Pose, quaternion
-from lerobot_daiss.perception.ultrasound_features import (
+from lerobot_daiss.perception import (
     NEEDLE_NOT_VISIBLE,
     TARGET_NOT_VISIBLE,
     ContactEstimate,

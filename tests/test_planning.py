@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from lerobot_daiss.geometry import Pose
-from lerobot_daiss.perception.ultrasound_features import TARGET_NOT_VISIBLE, TargetDetection
+from lerobot_daiss.perception import TARGET_NOT_VISIBLE, TargetDetection
 from lerobot_daiss.planning import NeedlePlanner, PlannerConfig
 
 DOWN = np.array([0.0, 1.0, 0.0, 0.0])  # probe x = world x, probe z (beam) = world -z

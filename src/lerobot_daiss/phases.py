@@ -1,11 +1,12 @@
 """Procedure phases of DAISS and the rule-based phase tracker.
 
-The ids are a contract (DESIGN.md). The tracker decides transitions only from what a
-real system observes: ultrasound image features (`lerobot_daiss.perception.ultrasound_features`),
-proprioception (tool-tip poses in the FR3 base frame, via the base-to-base calibration)
-and the plan. It never reads simulator ground truth, so the same code runs on hardware.
-Phases only move forward within an episode; each transition needs its condition to hold
-for several consecutive frames, so a signal flickering at a threshold cannot trigger it.
+The ids are a contract (docs/architecture.md, "Phases"). The tracker decides transitions
+only from what a real system observes: ultrasound image features
+(`lerobot_daiss.perception`), proprioception (tool-tip poses in the FR3 base frame, via the
+base-to-base calibration) and the plan. It never reads simulator ground truth, so the same
+code runs on hardware. Phases only move forward within an episode; each transition needs
+its condition to hold for several consecutive frames, so a signal flickering at a threshold
+cannot trigger it.
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from lerobot_daiss.geometry.pose import Pose
 from lerobot_daiss.geometry.quaternion import to_matrix
 
 if TYPE_CHECKING:
-    from lerobot_daiss.perception.ultrasound_features import UltrasoundFeatures
+    from lerobot_daiss.perception import UltrasoundFeatures
 
 
 class Phase(IntEnum):

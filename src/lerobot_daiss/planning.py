@@ -20,7 +20,7 @@ import numpy as np
 from lerobot_daiss.geometry.pose import Pose
 from lerobot_daiss.geometry.quaternion import to_matrix
 from lerobot_daiss.geometry.transform import as_position
-from lerobot_daiss.perception.ultrasound_features import TargetDetection, image_point_to_frame
+from lerobot_daiss.perception import TargetDetection, image_point_to_frame
 
 
 @dataclass
@@ -72,7 +72,7 @@ class NeedlePlan:
         return float(np.arcsin(min(1.0, -self.direction[2])))
 
     def as_vector(self) -> np.ndarray:
-        """The 6 plan features ``entry.xyz, target.xyz`` (DESIGN.md order)."""
+        """The 6 plan features ``entry.xyz, target.xyz``, in `features.PLAN_NAMES` order."""
         return np.concatenate((self.entry, self.target))
 
 

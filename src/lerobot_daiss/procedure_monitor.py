@@ -17,7 +17,8 @@ import numpy as np
 
 from lerobot_daiss import features
 from lerobot_daiss.geometry import Pose, check_rigid_transform
-from lerobot_daiss.perception.ultrasound_features import (
+from lerobot_daiss.perception import (
+    DetectorConfig,
     ImagingGeometry,
     UltrasoundFeatures,
     extract_features,
@@ -28,10 +29,13 @@ from lerobot_daiss.planning import NeedlePlan, NeedlePlanner, PlannerConfig
 
 @dataclass
 class MonitorConfig:
-    """Settings of the procedure monitor (``--robot.monitor.*``)."""
+    """Settings of the procedure monitor: ``--env.sim.monitor.*`` (gym env),
+    ``--robot.sim.simulation.monitor.*`` and ``--robot.franka.monitor.*`` (follower)."""
 
     tracker: PhaseTrackerConfig = field(default_factory=PhaseTrackerConfig)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
+    detector: DetectorConfig = field(default_factory=DetectorConfig)
+    """Thresholds of the ultrasound image detectors."""
 
 
 class ProcedureState(NamedTuple):
@@ -87,7 +91,7 @@ class ProcedureMonitor:
         (s)."""
         if self.planner is None:
             raise RuntimeError("ProcedureMonitor.update before reset()")
-        us = extract_features(b_mode, self.imaging)
+        us = extract_features(b_mode, self.imaging, self.config.detector)
         plan = self.planner.observe(probe, us.contact.in_contact, us.target)
         phase = self.tracker.update(us, probe, self.needle_in_fr3(needle), plan.entry, dt)
         state = features.state_vector(

@@ -3,7 +3,7 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from lerobot_daiss.geometry import quaternion, slerp
+from lerobot_daiss.geometry import SlerpArc, quaternion, slerp
 
 finite = st.floats(-1, 1, allow_nan=False, allow_infinity=False)
 unit_quats = (
@@ -61,3 +61,20 @@ def test_nearly_identical_inputs_take_the_linear_branch_without_nan():
 def test_half_way_between_identity_and_half_turn():
     out = slerp([1.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0, 1.0], 0.5)
     np.testing.assert_allclose(out, [np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)], atol=1e-12)
+
+
+@given(unit_quats, unit_quats)
+def test_the_arc_is_the_shorter_one_and_half_the_rotation_angle(q0, q1):
+    arc = SlerpArc(q0, -q1)
+    assert float(arc.end @ q0) >= 0.0
+    assert np.array_equal(arc.end, q1) or np.array_equal(arc.end, -q1)  # q1's rotation
+    np.testing.assert_allclose(2.0 * arc.theta, quaternion.angle_between(q0, q1), atol=1e-6)
+
+
+def test_an_array_of_alphas_gives_one_quaternion_each_in_its_shape():
+    q0, q1 = np.array([1.0, 0.0, 0.0, 0.0]), np.array([0.0, 0.0, 0.0, 1.0])
+    alphas = np.array([[0.0, 0.25], [0.5, 1.0]])
+    out = slerp(q0, q1, alphas)
+    assert out.shape == (2, 2, 4)
+    np.testing.assert_array_equal(out[1, 0], slerp(q0, q1, 0.5))
+    np.testing.assert_allclose(out[0, 1], [np.cos(np.pi / 8), 0.0, 0.0, np.sin(np.pi / 8)])

@@ -8,7 +8,7 @@ import cv2
 import numpy as np
 import pytest
 
-from lerobot_daiss.perception.ultrasound_features import frame_point_to_image, image_point_to_frame
+from lerobot_daiss.perception import frame_point_to_image, image_point_to_frame
 from lerobot_daiss.sim.phantom import Label, PhantomSpec, Sphere
 from lerobot_daiss.sim.ultrasound import ScannerSettings, UltrasoundSimulator
 

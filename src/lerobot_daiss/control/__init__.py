@@ -1,13 +1,7 @@
-"""Kinematic control and safety: mapping, target queue, workspace clamp, collision gate,
-calibration (paper section "Kinematic Control" and "Bimanual Safety Mechanisms")."""
+"""Kinematic control and safety: mapping, target queue, workspace clamp, collision gate
+(paper sections "Kinematic Control" and "Bimanual Safety Mechanisms"). The base-to-base
+calibration is the sub-package `lerobot_daiss.control.calibration`."""
 
-from lerobot_daiss.control.calibration import (
-    ChessboardTarget,
-    base_to_base_transform,
-    calibrate_base_to_base,
-    estimate_board_pose,
-    hand_eye_calibration,
-)
 from lerobot_daiss.control.collision_gate import CollisionGate, GateResult, UnsafeStartError
 from lerobot_daiss.control.dual_arm import (
     CommandPathConfig,
@@ -27,7 +21,6 @@ __all__ = [
     "FR3_CARTESIAN_LIMITS",
     "PANDA_CARTESIAN_LIMITS",
     "CartesianSpeedLimits",
-    "ChessboardTarget",
     "ClampResult",
     "CollisionGate",
     "CommandPathConfig",
@@ -39,8 +32,4 @@ __all__ = [
     "TargetQueue",
     "UnsafeStartError",
     "WorkspaceLimits",
-    "base_to_base_transform",
-    "calibrate_base_to_base",
-    "estimate_board_pose",
-    "hand_eye_calibration",
 ]

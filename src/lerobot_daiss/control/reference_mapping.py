@@ -1,4 +1,6 @@
-"""Absolute, reference-based leader → follower mapping (paper eq. 1, DESIGN.md).
+"""Absolute, reference-based leader → follower mapping (paper eq. 1).
+
+See docs/architecture.md, "The command path".
 
 At engagement the leader tool's pose ``(p_L0, R_L0)`` (tracker frame) and the follower's
 zero-reference ``(p_0, R_0)`` (arm base frame) are stored. Afterwards
@@ -16,6 +18,7 @@ import numpy as np
 
 from lerobot_daiss.geometry import quaternion
 from lerobot_daiss.geometry.pose import Pose
+from lerobot_daiss.geometry.transform import check_rotation
 
 
 class NotEngagedError(RuntimeError):
@@ -27,9 +30,11 @@ class ReferenceMapping:
 
     def __init__(self, tracker_to_base=None, scale: float = 1.0):
         """``tracker_to_base``: 3×3 rotation of tracker axes into the follower base frame."""
-        rot = np.eye(3) if tracker_to_base is None else np.asarray(tracker_to_base, float)
-        if rot.shape != (3, 3) or not np.allclose(rot.T @ rot, np.eye(3), atol=1e-6):
-            raise ValueError(f"tracker_to_base must be a 3×3 rotation matrix, got\n{rot}")
+        rot = (
+            np.eye(3)
+            if tracker_to_base is None
+            else check_rotation(tracker_to_base, "tracker_to_base")
+        )
         if not (np.isfinite(scale) and scale > 0.0):
             raise ValueError(f"scale must be a positive finite number, got {scale}")
         self._rot = rot

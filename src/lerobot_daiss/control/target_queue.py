@@ -2,7 +2,7 @@
 
 Each new target starts a segment from the pose last emitted (so nothing jumps when a
 target arrives mid-interpolation) to the new target; position is LERPed and orientation
-SLERPed (hemisphere-consistent) over ``max(command_period, distance / v_max,
+SLERPed (hemisphere-consistent, `SlerpArc`) over ``max(command_period, distance / v_max,
 angle / ω_max)``. Along a segment the interpolation parameter only grows to 1, so the
 output never overshoots the target, and no control step moves faster than the caps.
 """
@@ -15,10 +15,7 @@ import numpy as np
 
 from lerobot_daiss.control.limits import PANDA_CARTESIAN_LIMITS, CartesianSpeedLimits
 from lerobot_daiss.geometry.pose import Pose
-from lerobot_daiss.geometry.quaternion import same_hemisphere
-
-_SLERP_LINEAR_BELOW = 1e-6
-"""Angle (rad) below which SLERP is evaluated as normalised LERP."""
+from lerobot_daiss.geometry.slerp import SlerpArc
 
 
 class TargetQueue:
@@ -54,10 +51,9 @@ class TargetQueue:
         self._start = pose
         self._goal = pose
         self._offset = np.zeros(3)
+        self._arc = SlerpArc(pose.quat, pose.quat)
         self._alpha = 1.0
         self._d_alpha = 1.0
-        self._theta = 0.0
-        self._sin_theta = 0.0
 
     @property
     def current(self) -> Pose:
@@ -82,20 +78,18 @@ class TargetQueue:
     def push_validated(self, target: Pose) -> None:
         """`push` for a target already passed through `Pose.checked`."""
         start = self._current
-        goal_quat = same_hemisphere(start.quat, target.quat)
+        arc = SlerpArc(start.quat, target.quat)
         offset = target.position - start.position
         distance = math.sqrt(float(offset @ offset))
-        dot = min(1.0, float(start.quat @ goal_quat))
-        self._theta = math.acos(dot)
-        self._sin_theta = math.sin(self._theta)
-        angle = 2.0 * self._theta  # rotation angle is twice the quaternion arc
+        angle = 2.0 * arc.theta  # rotation angle is twice the quaternion arc
         duration = max(
             self.command_period,
             distance / self.max_linear_speed,
             angle / self.max_angular_speed,
         )
         self._start = start
-        self._goal = Pose(target.position, goal_quat)
+        self._goal = Pose(target.position, arc.end)
+        self._arc = arc
         self._offset = offset
         self._alpha = 0.0
         self._d_alpha = self.control_period / duration
@@ -109,15 +103,8 @@ class TargetQueue:
         if alpha >= 1.0:
             self._current = self._goal
             return self._current
-        start, goal = self._start, self._goal
-        position = start.position + alpha * self._offset
-        if self._sin_theta < _SLERP_LINEAR_BELOW:
-            quat = (1.0 - alpha) * start.quat + alpha * goal.quat
-        else:
-            w0 = math.sin((1.0 - alpha) * self._theta) / self._sin_theta
-            w1 = math.sin(alpha * self._theta) / self._sin_theta
-            quat = w0 * start.quat + w1 * goal.quat
-        self._current = Pose(position, quat / math.sqrt(float(quat @ quat)))
+        position = self._start.position + alpha * self._offset
+        self._current = Pose(position, self._arc.at(alpha))
         return self._current
 
 

@@ -3,10 +3,11 @@
 from lerobot_daiss.geometry import quaternion
 from lerobot_daiss.geometry.pose import Pose
 from lerobot_daiss.geometry.segments import segment_distance
-from lerobot_daiss.geometry.slerp import slerp
+from lerobot_daiss.geometry.slerp import SlerpArc, slerp
 from lerobot_daiss.geometry.transform import (
     as_position,
     check_rigid_transform,
+    check_rotation,
     invert_transform,
     make_transform,
     pose_to_transform,
@@ -17,8 +18,10 @@ from lerobot_daiss.geometry.transform import (
 
 __all__ = [
     "Pose",
+    "SlerpArc",
     "as_position",
     "check_rigid_transform",
+    "check_rotation",
     "invert_transform",
     "make_transform",
     "pose_to_transform",

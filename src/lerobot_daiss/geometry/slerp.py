@@ -1,32 +1,57 @@
-"""Spherical linear interpolation of unit quaternions (paper eq. 2), hemisphere-safe."""
+"""Spherical linear interpolation of unit quaternions (paper eq. 2), hemisphere-safe.
+
+`SlerpArc` is the one definition: the arc is set up once (hemisphere, angle) and then
+evaluated at any α with plain floats, as the 1 kHz target queue needs; `slerp` is the
+one-call form.
+"""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from lerobot_daiss.geometry.quaternion import same_hemisphere
 
 _LINEAR_BELOW = 1e-6
-"""Below this angle (rad) between the inputs, normalised LERP equals SLERP to 1e-12."""
+"""Below this sin θ (θ the arc between the inputs), normalised LERP equals SLERP to 1e-12."""
+
+
+class SlerpArc:
+    """The great-circle arc from ``q_start`` to ``q_end`` (unit quaternions ``(4,)``).
+
+    ``q_end`` is first moved to ``q_start``'s hemisphere (``q_start · q_end ≥ 0``), so the
+    arc is the shorter one: ``end`` is that quaternion and ``theta`` (rad, in [0, π/2])
+    the arc's angle, half the rotation angle between the two.
+    """
+
+    __slots__ = ("_sin_theta", "end", "start", "theta")
+
+    def __init__(self, q_start, q_end):
+        self.start = np.asarray(q_start, dtype=float)
+        self.end = same_hemisphere(self.start, q_end)
+        self.theta = math.acos(min(1.0, float(self.start @ self.end)))
+        self._sin_theta = math.sin(self.theta)
+
+    def at(self, alpha: float) -> np.ndarray:
+        """``q(α) = sin((1-α)θ)/sin θ · q_start + sin(αθ)/sin θ · q_end``, normalised.
+
+        Constant angular velocity in α; α outside [0, 1] extrapolates along the circle.
+        """
+        if self._sin_theta < _LINEAR_BELOW:
+            q = (1.0 - alpha) * self.start + alpha * self.end
+        else:
+            w0 = math.sin((1.0 - alpha) * self.theta) / self._sin_theta
+            w1 = math.sin(alpha * self.theta) / self._sin_theta
+            q = w0 * self.start + w1 * self.end
+        return q / math.sqrt(float(q @ q))
 
 
 def slerp(q_prev, q_target, alpha) -> np.ndarray:
-    """``q(α) = sin((1-α)θ)/sin θ · q_prev + sin(αθ)/sin θ · q_target``.
-
-    ``q_target`` is first moved to ``q_prev``'s hemisphere (``q_prev · q_target ≥ 0``), so
-    the path is the shorter arc and the angular velocity in α is constant. ``alpha`` is a
-    scalar or an array broadcast against the quaternions' leading dimensions; values
-    outside [0, 1] extrapolate along the same great circle.
-    """
-    q0 = np.asarray(q_prev, dtype=float)
-    q1 = same_hemisphere(q0, q_target)
-    alpha = np.asarray(alpha, dtype=float)[..., None]
-    dot = np.clip(np.sum(q0 * q1, axis=-1, keepdims=True), -1.0, 1.0)
-    theta = np.arccos(dot)
-    sin_theta = np.sin(theta)
-    small = sin_theta < _LINEAR_BELOW
-    safe_sin = np.where(small, 1.0, sin_theta)
-    w0 = np.where(small, 1.0 - alpha, np.sin((1.0 - alpha) * theta) / safe_sin)
-    w1 = np.where(small, alpha, np.sin(alpha * theta) / safe_sin)
-    q = w0 * q0 + w1 * q1
-    return q / np.linalg.norm(q, axis=-1, keepdims=True)
+    """SLERP from ``q_prev`` to ``q_target`` (unit quaternions ``(4,)``) at ``alpha``: a
+    scalar gives ``(4,)``, an array of shape ``S`` gives ``S + (4,)`` (see `SlerpArc`)."""
+    arc = SlerpArc(q_prev, q_target)
+    alpha = np.asarray(alpha, dtype=float)
+    if alpha.ndim == 0:
+        return arc.at(float(alpha))
+    return np.stack([arc.at(a) for a in alpha.ravel().tolist()]).reshape(*alpha.shape, 4)

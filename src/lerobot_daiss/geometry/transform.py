@@ -1,4 +1,4 @@
-"""Positions, poses and 4×4 homogeneous rigid transforms (metres, scalar-first quaternions).
+"""Positions, rotation matrices, poses and 4×4 rigid transforms (metres, scalar-first quaternions).
 
 ``a_T_b`` maps coordinates in frame ``b`` to frame ``a``: ``p_a = a_T_b @ [p_b, 1]``.
 """
@@ -9,8 +9,10 @@ import numpy as np
 
 from lerobot_daiss.geometry import quaternion
 
-RIGID_ATOL = 1e-6
-"""Tolerance on ``RᵀR = I``, ``det R = 1`` and the bottom row when validating transforms."""
+ROTATION_ATOL = 1e-6
+"""Largest accepted ``|RᵀR − I|`` entry of a rotation matrix (and deviation of a transform's
+bottom row from ``[0, 0, 0, 1]``). float64 round-off passes by orders of magnitude, and so
+does the matrix of a unit quaternion rounded to float32 (≤ 5e-7)."""
 
 
 def as_position(p, name: str = "position") -> np.ndarray:
@@ -49,6 +51,28 @@ def invert_transform(transform) -> np.ndarray:
     return make_transform(rot_t, -rot_t @ transform[:3, 3])
 
 
+def check_rotation(matrix, name: str = "rotation") -> np.ndarray:
+    """``matrix`` as a float 3×3 array if it is a proper rotation (orthonormal within
+    `ROTATION_ATOL`, det > 0); raises ValueError naming ``name`` and saying what is wrong."""
+    rot = np.asarray(matrix, dtype=float)
+    if rot.shape != (3, 3):
+        raise ValueError(f"{name} must be a 3×3 rotation matrix, got shape {rot.shape}")
+    if not np.all(np.isfinite(rot)):
+        raise ValueError(f"{name} has non-finite entries:\n{rot}")
+    orthogonality = float(np.abs(rot.T @ rot - np.eye(3)).max())
+    if orthogonality > ROTATION_ATOL:
+        raise ValueError(
+            f"{name} is not a proper rotation matrix: not orthonormal, |RᵀR − I|max = "
+            f"{orthogonality:.2e} > {ROTATION_ATOL:g}\n{rot}"
+        )
+    det = float(np.linalg.det(rot))
+    if det < 0.0:
+        raise ValueError(
+            f"{name} is not a proper rotation matrix: det = {det:.6f}, a reflection\n{rot}"
+        )
+    return rot
+
+
 def check_rigid_transform(transform, name: str = "transform") -> np.ndarray:
     """``transform`` as a float 4×4 array if it is rigid; raises ValueError saying why not."""
     transform = np.asarray(transform, dtype=float)
@@ -56,15 +80,9 @@ def check_rigid_transform(transform, name: str = "transform") -> np.ndarray:
         raise ValueError(f"{name} must be a 4×4 matrix, got shape {transform.shape}")
     if not np.all(np.isfinite(transform)):
         raise ValueError(f"{name} has non-finite entries:\n{transform}")
-    if not np.allclose(transform[3], [0.0, 0.0, 0.0, 1.0], atol=RIGID_ATOL):
+    if not np.allclose(transform[3], [0.0, 0.0, 0.0, 1.0], atol=ROTATION_ATOL):
         raise ValueError(f"{name} bottom row must be [0, 0, 0, 1], got {transform[3]}")
-    rot = transform[:3, :3]
-    orthogonality = np.abs(rot.T @ rot - np.eye(3)).max()
-    if orthogonality > RIGID_ATOL or abs(np.linalg.det(rot) - 1.0) > RIGID_ATOL:
-        raise ValueError(
-            f"{name} rotation is not a proper rotation (|RᵀR − I|max = {orthogonality:.2e}, "
-            f"det = {np.linalg.det(rot):.6f})"
-        )
+    check_rotation(transform[:3, :3], f"{name} rotation")
     return transform
 
 

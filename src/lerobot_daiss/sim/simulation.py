@@ -23,7 +23,7 @@ import numpy as np
 from lerobot_daiss import features
 from lerobot_daiss.control import DualArmCommandPipeline
 from lerobot_daiss.geometry import Pose, check_rigid_transform, quaternion
-from lerobot_daiss.perception.ultrasound_features import UltrasoundFeatures
+from lerobot_daiss.perception import UltrasoundFeatures
 from lerobot_daiss.phases import Phase
 from lerobot_daiss.planning import NeedlePlan
 from lerobot_daiss.procedure_monitor import ProcedureMonitor

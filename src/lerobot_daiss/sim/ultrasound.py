@@ -1,16 +1,16 @@
 """Simulated B-mode ultrasound of the gel phantom: the image of the plane under the probe.
 
-A slice-and-convolve model (DESIGN.md "Simulated ultrasound"): sample the phantom's labels
-on the imaging plane, add specular echoes at impedance boundaries and the needle (with
-its reverberation tail), attenuate with depth and shadow behind reflectors through the
-cumulative transmission, multiply in speckle (complex scatterers drawn from a seeded hash
-of the 3-D position, so the speckle moves with the tissue), convolve with a Gaussian
-point-spread function, add a little electronic noise, apply time-gain compensation and
-log-compress to 8 bits. The model works in baseband (I/Q): the envelope of the blurred
+A slice-and-convolve model (docs/architecture.md, "Simulated ultrasound"): sample the
+phantom's labels on the imaging plane, add specular echoes at impedance boundaries and the
+needle (with its reverberation tail), attenuate with depth and shadow behind reflectors
+through the cumulative transmission, multiply in speckle (complex scatterers drawn from a
+seeded hash of the 3-D position, so the speckle moves with the tissue), convolve with a
+Gaussian point-spread function, add a little electronic noise, apply time-gain compensation
+and log-compress to 8 bits. The model works in baseband (I/Q): the envelope of the blurred
 complex scatterer field is Rayleigh-distributed, as fully developed speckle is.
 
 Poses are tool-tip poses of the probe in the phantom frame (see
-:mod:`lerobot_daiss.sim.phantom` and :mod:`lerobot_daiss.perception.ultrasound_features`).
+:mod:`lerobot_daiss.sim.phantom` and :mod:`lerobot_daiss.perception`).
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from lerobot_daiss.perception.ultrasound_features import ImagingGeometry, check_probe_pose
+from lerobot_daiss.perception import ImagingGeometry, check_probe_pose
 from lerobot_daiss.sim.phantom import AcousticProperties, Label, PhantomSpec
 
 _HASH_OFFSET = float(1 << 13)
