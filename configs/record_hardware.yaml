@@ -5,22 +5,24 @@
 robot:
   type: daiss_follower
   backend: franka
-  probe_arm:
-    ip: 172.16.0.2
-    model: fr3
-  needle_arm:
-    ip: 172.16.1.2
-    model: panda
-  cameras:
-    ultrasound: {type: opencv, index_or_path: 0, width: 640, height: 480, fps: 30}
-    probe_wrist: {type: intelrealsense, serial_number_or_name: "000000000001", width: 640, height: 480, fps: 30}
-    needle_wrist: {type: intelrealsense, serial_number_or_name: "000000000002", width: 640, height: 480, fps: 30}
-    overhead: {type: opencv, index_or_path: 2, width: 640, height: 480, fps: 30}
+  franka:
+    probe_arm:
+      ip: 172.16.0.2
+      model: fr3
+    needle_arm:
+      ip: 172.16.1.2
+      model: panda
+    cameras:
+      ultrasound: {type: opencv, index_or_path: 0, width: 640, height: 480, fps: 30}
+      probe_wrist: {type: intelrealsense, serial_number_or_name: "000000000001", width: 640, height: 480, fps: 30}
+      needle_wrist: {type: intelrealsense, serial_number_or_name: "000000000002", width: 640, height: 480, fps: 30}
+      overhead: {type: opencv, index_or_path: 2, width: 640, height: 480, fps: 30}
 teleop:
   type: daiss_leader
   backend: ndi
-  serial_port: /dev/ttyUSB0
-  rom_files: [tools/probe.rom, tools/needle.rom]
+  ndi:
+    serial_port: /dev/ttyUSB0
+    rom_files: [tools/probe.rom, tools/needle.rom]
   log_path: data/tracker_log.jsonl
 dataset:
   repo_id: daiss/demos

@@ -1,15 +1,17 @@
 # lerobot-record --config_path=configs/record_sim.yaml --dataset.root=data/daiss_sim_demos
 # Sim demonstrations: the scripted clinician holds the two leader tools in front of an
 # emulated NDI tracker; the follower is the embedded MuJoCo system. Each episode is one
-# procedure on a new phantom (seed = robot.seed + episode index). Offline: no hub push.
+# procedure on a new phantom (seed = robot.sim.seed + episode index). Offline: no hub push.
 robot:
   type: daiss_follower
   backend: sim
-  seed: 0
+  sim:
+    seed: 0
 teleop:
   type: daiss_leader
   backend: sim
-  seed: 0
+  sim:
+    seed: 0
 dataset:
   repo_id: daiss/sim_demos
   no_stamp: true

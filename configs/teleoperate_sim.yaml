@@ -4,7 +4,8 @@
 robot:
   type: daiss_follower
   backend: sim
-  seed: 0
+  sim:
+    seed: 0
 teleop:
   type: daiss_leader
   backend: sim

@@ -86,7 +86,7 @@ def test_replay_reloads_the_calibration_and_reproduces_an_episode(recorded):
     log = run_cli(
         "lerobot-replay",
         "--robot.type=daiss_follower",
-        "--robot.seed=1",  # episode 1 was recorded on seed robot.seed + 1
+        "--robot.sim.seed=1",  # episode 1 was recorded on seed robot.sim.seed + 1
         f"--robot.calibration_dir={calibration}",
         "--dataset.repo_id=daiss/sim_demos",
         f"--dataset.root={root}",

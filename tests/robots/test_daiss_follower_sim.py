@@ -1,9 +1,11 @@
 """DaissFollower and DaissLeader on the sim backends, through LeRobot's device API."""
 
+import logging
 import time
 
 import numpy as np
 import pytest
+from lerobot.rollout.robot_wrapper import ThreadSafeRobot
 from lerobot.utils.errors import DeviceNotConnectedError
 
 from lerobot_daiss import features
@@ -11,18 +13,22 @@ from lerobot_daiss.envs.needle_insertion_env import NeedleInsertionEnv
 from lerobot_daiss.phases import Phase
 from lerobot_daiss.robots import follower_link
 from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
+from lerobot_daiss.robots.config_sim_follower_backend import SimFollowerConfig
 from lerobot_daiss.robots.daiss_follower import DaissFollower
-from lerobot_daiss.teleoperators.config_daiss_leader import DaissLeaderConfig
+from lerobot_daiss.teleoperators.config_daiss_leader import DaissLeaderConfig, SimLeaderConfig
 from lerobot_daiss.teleoperators.daiss_leader import DaissLeader
 
 pytestmark = pytest.mark.timeout(300)
 
 
+def sim_config(tmp_path, seed=0, new_episode_after_pause_s=0.0):
+    sim = SimFollowerConfig(seed=seed, new_episode_after_pause_s=new_episode_after_pause_s)
+    return DaissFollowerConfig(calibration_dir=tmp_path, sim=sim)
+
+
 @pytest.fixture
 def follower(tmp_path):
-    robot = DaissFollower(
-        DaissFollowerConfig(seed=3, calibration_dir=tmp_path, new_episode_after_pause_s=0)
-    )
+    robot = DaissFollower(sim_config(tmp_path, seed=3))
     robot.connect(calibrate=False)
     yield robot
     if robot.is_connected:
@@ -72,10 +78,42 @@ def test_far_target_is_clamped_and_the_clamped_target_is_returned(follower):
     assert sent["probe.z"] == pytest.approx(0.45)  # the workspace box's top (FR3 base)
 
 
+def probe_position(robot) -> np.ndarray:
+    return robot.backend.sim.measured_tool_poses()[0].position
+
+
+def test_rollout_hold_keeps_the_targets_and_the_arms_settle_where_they_were_heading(
+    follower, caplog
+):
+    wrapper = ThreadSafeRobot(follower)  # as lerobot-rollout drives the robot
+    wrapper.configure_hold()
+    obs = wrapper.get_observation()
+    start = probe_position(follower)
+    action = dict(measured_action(obs), **{"probe.x": obs["probe.x"] + 0.05})
+    wrapper.send_action(action)  # 5 cm at ≤ 0.25 m/s: still on its way after one period
+    heading = follower.backend.targets()
+    assert np.linalg.norm(probe_position(follower) - heading[0].position) > 0.02
+    sim_time = follower.backend.sim.time_s
+    with caplog.at_level(logging.INFO, logger="lerobot_daiss.robots.daiss_follower"):
+        for _ in range(15):
+            wrapper.hold()
+    assert follower.backend.sim.time_s == pytest.approx(sim_time + 1.0)  # 15 periods of 1/15 s
+    held = follower.backend.targets()
+    for before, after in zip(heading, held, strict=True):
+        np.testing.assert_array_equal(after.position, before.position)
+        np.testing.assert_array_equal(after.quat, before.quat)
+    np.testing.assert_allclose(probe_position(follower), start + [0.05, 0, 0], atol=1e-3)
+    holding = [r for r in caplog.records if "holding until the next action" in r.message]
+    assert len(holding) == 1, "one log line per hold, not per call"
+
+    action["probe.x"] = obs["probe.x"]  # the next valid action moves the arm again
+    for _ in range(15):
+        wrapper.send_action(action)
+    np.testing.assert_allclose(probe_position(follower), start, atol=1e-3)
+
+
 def test_a_pause_in_commands_starts_the_next_episode(tmp_path):
-    robot = DaissFollower(
-        DaissFollowerConfig(seed=7, calibration_dir=tmp_path, new_episode_after_pause_s=0.05)
-    )
+    robot = DaissFollower(sim_config(tmp_path, seed=7, new_episode_after_pause_s=0.05))
     robot.connect(calibrate=False)
     first = robot.get_observation()
     robot.send_action(measured_action(first))
@@ -89,11 +127,14 @@ def test_a_pause_in_commands_starts_the_next_episode(tmp_path):
     assert follower_link.latest(robot.id) is None
     with pytest.raises(DeviceNotConnectedError):
         robot.get_observation()
+    with pytest.raises(DeviceNotConnectedError):
+        robot.hold()
 
 
-def run_procedure(robot, leader, max_frames=675):
+def run_procedure(robot, leader):
+    """At most one simulated episode's length of frames."""
     phases = []
-    for _ in range(max_frames):
+    for _ in range(robot.config.sim.simulation.episode_steps):
         obs = robot.get_observation()
         phases.append(int(obs["phase"]))
         robot.send_action(leader.get_action())
@@ -103,7 +144,7 @@ def run_procedure(robot, leader, max_frames=675):
 
 
 def test_sim_leader_drives_a_whole_procedure_through_the_tracker_path(follower):
-    leader = DaissLeader(DaissLeaderConfig(seed=3))
+    leader = DaissLeader(DaissLeaderConfig(sim=SimLeaderConfig(seed=3)))
     leader.connect()
     with pytest.raises(RuntimeError, match="needs a connected daiss_follower"):
         follower_link.withdraw(follower.id)
@@ -120,8 +161,10 @@ def test_sim_leader_drives_a_whole_procedure_through_the_tracker_path(follower):
 
 
 def test_tracker_dropouts_hold_the_arm_without_jumps(follower, tmp_path):
-    config = DaissLeaderConfig(seed=1, log_path=str(tmp_path / "tracker.jsonl"))
-    config.tracker.dropout_probability = 0.05
+    config = DaissLeaderConfig(
+        sim=SimLeaderConfig(seed=1), log_path=str(tmp_path / "tracker.jsonl")
+    )
+    config.sim.tracker.dropout_probability = 0.05
     leader = DaissLeader(config)
     leader.connect()
     last = None
@@ -158,7 +201,7 @@ def test_a_corrupted_calibration_file_is_named_at_construction(tmp_path, content
 
 
 def test_sim_calibration_is_saved_and_reloaded_on_connect(tmp_path):
-    robot = DaissFollower(DaissFollowerConfig(seed=5, calibration_dir=tmp_path))
+    robot = DaissFollower(sim_config(tmp_path, seed=5))
     assert not robot.is_calibrated
     robot.connect()  # no file yet: calibrates on the wrist cameras
     truth = robot.backend.sim.scene.fr3_T_panda()
@@ -167,7 +210,7 @@ def test_sim_calibration_is_saved_and_reloaded_on_connect(tmp_path):
     assert robot.backend.sim.fr3_T_panda is not truth
     np.testing.assert_array_equal(robot.backend.sim.fr3_T_panda, measured)  # used by the gate
     robot.disconnect()
-    again = DaissFollower(DaissFollowerConfig(seed=5, calibration_dir=tmp_path))
+    again = DaissFollower(sim_config(tmp_path, seed=5))
     assert again.is_calibrated
     np.testing.assert_array_equal(again.base_to_base.fr3_T_panda, measured)
     again.connect()

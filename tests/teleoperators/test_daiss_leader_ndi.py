@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 
 from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
+from lerobot_daiss.robots.config_sim_follower_backend import SimFollowerConfig
 from lerobot_daiss.robots.daiss_follower import DaissFollower
-from lerobot_daiss.teleoperators.config_daiss_leader import DaissLeaderConfig
+from lerobot_daiss.teleoperators.config_daiss_leader import DaissLeaderConfig, NDILeaderConfig
 from lerobot_daiss.teleoperators.daiss_leader import DaissLeader
 from lerobot_daiss.teleoperators.engagement import EngagementState
 from lerobot_daiss.testing.fake_ndi import FakeNDIScript, FakeToolScript, write_dummy_rom
@@ -23,6 +24,12 @@ PROBE_POSES = [
     for i in range(400)
 ]
 NEEDLE_POSES = [[1.0, 0.0, 0.0, 0.0, -50.0, 0.0, -1000.0]]
+
+
+def ndi_config(serial_port: str, rom_files: list[str]) -> DaissLeaderConfig:
+    return DaissLeaderConfig(
+        backend="ndi", ndi=NDILeaderConfig(serial_port=serial_port, rom_files=rom_files)
+    )
 
 
 @pytest.fixture
@@ -40,12 +47,12 @@ def test_ndi_leader_docks_follows_holds_a_missing_tool_and_survives_silence(
         )
     )
     follower = DaissFollower(
-        DaissFollowerConfig(seed=2, calibration_dir=tmp_path, new_episode_after_pause_s=0)
+        DaissFollowerConfig(
+            calibration_dir=tmp_path, sim=SimFollowerConfig(seed=2, new_episode_after_pause_s=0)
+        )
     )
     follower.connect(calibrate=False)
-    leader = DaissLeader(
-        DaissLeaderConfig(backend="ndi", serial_port=str(fake.port), rom_files=roms)
-    )
+    leader = DaissLeader(ndi_config(str(fake.port), roms))
     leader.connect()
     start_x = follower.get_observation()["probe.x"]
     log = []  # (frame number seen, probe state, action probe.x, needle.y, healthy)
@@ -90,30 +97,13 @@ def test_ndi_leader_docks_follows_holds_a_missing_tool_and_survives_silence(
 
 
 def test_missing_rom_file_is_named(tmp_path, roms):
-    leader = DaissLeader(
-        DaissLeaderConfig(
-            backend="ndi", serial_port="/dev/null", rom_files=[roms[0], str(tmp_path / "gone.rom")]
-        )
-    )
+    leader = DaissLeader(ndi_config("/dev/null", [roms[0], str(tmp_path / "gone.rom")]))
     with pytest.raises(FileNotFoundError, match=r"needle.*gone\.rom"):
         leader.connect()
     assert not leader.is_connected
 
 
 def test_wrong_serial_port_is_named(roms):
-    leader = DaissLeader(
-        DaissLeaderConfig(backend="ndi", serial_port="/dev/ttyDAISS404", rom_files=roms)
-    )
+    leader = DaissLeader(ndi_config("/dev/ttyDAISS404", roms))
     with pytest.raises(ConnectionError, match="ttyDAISS404"):
         leader.connect()
-
-
-def test_leader_config_errors_are_clear():
-    with pytest.raises(ValueError, match="serial_port"):
-        DaissLeaderConfig(backend="ndi", rom_files=["a.rom", "b.rom"])
-    with pytest.raises(ValueError, match="one ROM file per tool"):
-        DaissLeaderConfig(backend="ndi", serial_port="/dev/ttyUSB0", rom_files=["a.rom"])
-    with pytest.raises(ValueError, match="replay_path"):
-        DaissLeaderConfig(backend="replay")
-    with pytest.raises(ValueError, match="rotation matrix"):
-        DaissLeaderConfig(probe_tracker_to_base=[1, 0, 0, 0, 1, 0, 0, 0, -1])

@@ -7,8 +7,13 @@ import pytest
 
 from lerobot_daiss import features
 from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
+from lerobot_daiss.robots.config_sim_follower_backend import SimFollowerConfig
 from lerobot_daiss.robots.daiss_follower import DaissFollower
-from lerobot_daiss.teleoperators.config_daiss_leader import DaissLeaderConfig
+from lerobot_daiss.teleoperators.config_daiss_leader import (
+    DaissLeaderConfig,
+    ReplayLeaderConfig,
+    SimLeaderConfig,
+)
 from lerobot_daiss.teleoperators.daiss_leader import DaissLeader
 
 pytestmark = pytest.mark.timeout(120)
@@ -17,10 +22,17 @@ FRAMES = 90
 
 def follower(tmp_path, seed=4):
     robot = DaissFollower(
-        DaissFollowerConfig(seed=seed, calibration_dir=tmp_path, new_episode_after_pause_s=0)
+        DaissFollowerConfig(
+            calibration_dir=tmp_path,
+            sim=SimFollowerConfig(seed=seed, new_episode_after_pause_s=0),
+        )
     )
     robot.connect(calibrate=False)
     return robot
+
+
+def replay_config(path) -> DaissLeaderConfig:
+    return DaissLeaderConfig(backend="replay", replay=ReplayLeaderConfig(path=str(path)))
 
 
 def vector(action):
@@ -30,7 +42,7 @@ def vector(action):
 def test_a_replayed_log_drives_the_follower_to_the_same_targets(tmp_path):
     log = tmp_path / "tracker.jsonl"
     robot = follower(tmp_path)
-    live = DaissLeader(DaissLeaderConfig(seed=4, log_path=str(log)))
+    live = DaissLeader(DaissLeaderConfig(sim=SimLeaderConfig(seed=4), log_path=str(log)))
     live.connect()
     for _ in range(FRAMES):
         robot.get_observation()
@@ -41,7 +53,7 @@ def test_a_replayed_log_drives_the_follower_to_the_same_targets(tmp_path):
     assert live.engaged
 
     robot = follower(tmp_path)
-    replay = DaissLeader(DaissLeaderConfig(backend="replay", replay_path=str(log)))
+    replay = DaissLeader(replay_config(log))
     replay.connect()
     start = time.monotonic()
     while not replay._source.finished and time.monotonic() - start < 30:
@@ -59,6 +71,6 @@ def test_a_replayed_log_drives_the_follower_to_the_same_targets(tmp_path):
 
 
 def test_replay_of_a_missing_log_is_named(tmp_path):
-    leader = DaissLeader(DaissLeaderConfig(backend="replay", replay_path=str(tmp_path / "no")))
+    leader = DaissLeader(replay_config(tmp_path / "no"))
     with pytest.raises(FileNotFoundError, match="tracker log not found"):
         leader.connect()

@@ -9,7 +9,9 @@
   ``<calibration_dir>/<id>.json`` and reloaded on connect.
 
 A rejected action (NaN, inf, zero quaternion) is logged and not executed: the arms hold
-their last accepted targets, and the returned action says so.
+their last accepted targets, and the returned action says so. `hold` (LeRobot's command-hold
+opt-in, used by ``lerobot-rollout`` while the policy has no action) is the same safety hold
+without a command.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 from lerobot.robots.robot import Robot
-from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
+from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from lerobot_daiss import features
 from lerobot_daiss.control.calibration import BaseToBaseCalibration
@@ -36,13 +38,15 @@ DEFAULT_ID = "daiss"
 
 
 def make_follower_backend(config: DaissFollowerConfig) -> FollowerBackend:
+    """The backend ``config.backend`` names, built from its section of the config (imported
+    only then: MuJoCo for ``sim``, the Franka drivers and cameras for ``franka``)."""
     if config.backend == "sim":
         from lerobot_daiss.robots.sim_follower_backend import SimFollowerBackend
 
-        return SimFollowerBackend(config)
+        return SimFollowerBackend(config.sim)
     from lerobot_daiss.robots.franka.franka_follower_backend import FrankaFollowerBackend
 
-    return FrankaFollowerBackend(config)
+    return FrankaFollowerBackend(config.franka)
 
 
 class DaissFollower(Robot):
@@ -50,6 +54,7 @@ class DaissFollower(Robot):
 
     config_class = DaissFollowerConfig
     name = "daiss_follower"
+    supports_command_hold = True
 
     def __init__(self, config: DaissFollowerConfig):
         if config.id is None:
@@ -59,6 +64,7 @@ class DaissFollower(Robot):
         self.config = config
         self.backend = make_follower_backend(config)
         self.rejected_actions = 0
+        self._holding = False
 
     # -- features --------------------------------------------------------------------------
 
@@ -82,9 +88,8 @@ class DaissFollower(Robot):
     def is_connected(self) -> bool:
         return self.backend.is_connected
 
+    @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:
-        if self.is_connected:
-            raise DeviceAlreadyConnectedError(f"{self} is already connected")
         self.backend.connect()
         if self.base_to_base is not None:
             logger.info("%s: fr3_T_panda from %s", self, self.calibration_fpath)
@@ -99,8 +104,8 @@ class DaissFollower(Robot):
     def is_calibrated(self) -> bool:
         return self.base_to_base is not None
 
+    @check_if_not_connected
     def calibrate(self) -> None:
-        self._require_connection()
         calibration = self.backend.calibrate()
         logger.info("%s calibrated: %s", self, calibration.summary())
         self.base_to_base = calibration
@@ -119,8 +124,8 @@ class DaissFollower(Robot):
 
     # -- loop ----------------------------------------------------------------------------
 
+    @check_if_not_connected
     def get_observation(self) -> dict:
-        self._require_connection()
         frame = self.backend.observe()
         probe_target, needle_target = self.backend.targets()
         follower_link.publish(
@@ -139,8 +144,8 @@ class DaissFollower(Robot):
         observation.update(frame.images)
         return observation
 
+    @check_if_not_connected
     def send_action(self, action: dict) -> dict:
-        self._require_connection()
         names = features.action_names()
         missing = [n for n in names if n not in action]
         if missing:
@@ -154,15 +159,28 @@ class DaissFollower(Robot):
             self.rejected_actions += 1
             logger.warning("%s: %s", self, exc)
             probe, needle = self.backend.targets()
+        self._holding = False
         sent = np.concatenate((probe.as_vector(), needle.as_vector()))
         return dict(zip(names, sent.tolist(), strict=True))
 
+    @check_if_not_connected
+    def hold(self) -> None:
+        """The follower's safety hold until the next action: no new targets, so both arms
+        keep heading to, then hold, their last accepted targets (the collision gate still
+        holds an arm on its last safe target). Logged once per hold, not per call."""
+        self.backend.hold()
+        if not self._holding:
+            self._holding = True
+            probe, needle = self.backend.targets()
+            logger.info(
+                "%s holding until the next action: probe target %s m (FR3 base), needle "
+                "target %s m (Panda base)",
+                self,
+                np.round(probe.position, 4).tolist(),
+                np.round(needle.position, 4).tolist(),
+            )
+
+    @check_if_not_connected
     def disconnect(self) -> None:
-        if not self.is_connected:
-            raise DeviceNotConnectedError(f"{self} is not connected")
         follower_link.withdraw(self.id)
         self.backend.disconnect()
-
-    def _require_connection(self) -> None:
-        if not self.is_connected:
-            raise DeviceNotConnectedError(f"{self} is not connected; call connect() first")

@@ -69,6 +69,12 @@ class FollowerBackend(ABC):
         """The targets the arms are heading to or holding."""
 
     @abstractmethod
+    def hold(self) -> None:
+        """The follower's safety hold, in place of a command: no new targets, so both arms
+        keep heading to, then hold, their last accepted `targets`, with the collision gate
+        still holding an arm on its last safe target."""
+
+    @abstractmethod
     def calibrate(self) -> BaseToBaseCalibration:
         """Run the hand-eye + base-to-base calibration and return its result."""
 

@@ -4,7 +4,7 @@ LeRobot's record, teleoperate and replay loops hand the teleoperator nothing of 
 but the DAISS leader needs two things from its follower:
 
 * the follower's **zero-reference pose** when the leader tools are docked (the absolute
-  mapping of DESIGN.md starts from it), and its current targets for a clutch;
+  mapping starts from it; docs/architecture.md), and its current targets for a clutch;
 * in simulation, what the simulated clinician **looks at**: the latest observation,
   ultrasound image included, and when a new episode (a new phantom) begins.
 

@@ -17,23 +17,29 @@ import numpy as np
 from lerobot_daiss import features
 from lerobot_daiss.control.calibration import BaseToBaseCalibration
 from lerobot_daiss.geometry import Pose
-from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
+from lerobot_daiss.robots.config_sim_follower_backend import SimFollowerConfig
 from lerobot_daiss.robots.follower_backend import FollowerBackend, FollowerFrame
+from lerobot_daiss.robots.simulated_cadence import SlowLoopNotice
 from lerobot_daiss.sim.calibration_rig import calibrate_in_sim
 from lerobot_daiss.sim.config_simulation import MAX_SEED
 from lerobot_daiss.sim.simulation import DaissSimulation
 
 logger = logging.getLogger(__name__)
 
+HOLD_ACTION = np.full(len(features.action_names()), np.nan)
+"""No new targets: the simulation rejects it and the arms keep heading to, then hold, their
+last accepted targets, with the collision gate still running."""
+
 
 class SimFollowerBackend(FollowerBackend):
-    def __init__(self, config: DaissFollowerConfig):
+    def __init__(self, config: SimFollowerConfig):
         self.config = config
         self.sim: DaissSimulation | None = None
         self.episode = -1
         self.seed = int(config.seed)
         self._last_command_s: float | None = None
         self._commands_this_episode = 0
+        self._slow_loop_notice: SlowLoopNotice | None = None
 
     @property
     def is_connected(self) -> bool:
@@ -41,18 +47,17 @@ class SimFollowerBackend(FollowerBackend):
 
     @property
     def camera_shapes(self) -> dict[str, tuple[int, int, int]]:
-        c = self.config.sim
-        shapes = {name: (c.camera_height, c.camera_width, 3) for name in features.IMAGE_KEYS}
-        shapes["ultrasound"] = (c.ultrasound_height, c.ultrasound_width, 3)
-        return shapes
+        return self.config.simulation.image_shapes()
 
     def connect(self) -> None:
-        self.sim = DaissSimulation(self.config.sim)
+        self.sim = DaissSimulation(self.config.simulation)
         self.episode = -1
         self._start_episode(int(self.config.seed))
+        self._slow_loop_notice = SlowLoopNotice().install()
 
     def disconnect(self) -> None:
         self._report_episode()
+        self._slow_loop_notice.remove()
         self.sim = None
 
     def _report_episode(self) -> None:
@@ -95,12 +100,21 @@ class SimFollowerBackend(FollowerBackend):
 
     def send(self, probe: Pose, needle: Pose) -> tuple[Pose, Pose]:
         action = np.concatenate((probe.as_vector(), needle.as_vector()))
+        if not self._run_period(action):
+            raise ValueError(f"rejected action (arms hold their last targets): {action}")
+        return self.targets()
+
+    def hold(self) -> None:
+        """One command period with no new command: the simulation's own hold for a rejected
+        action (`DaissSimulation.apply_action`), so simulated time and the stream go on."""
+        self._run_period(HOLD_ACTION)
+
+    def _run_period(self, action: np.ndarray) -> bool:
+        """Run one command period towards ``action``; False if the simulation rejected it."""
         accepted = self.sim.apply_action(action)
         self._last_command_s = time.monotonic()
         self._commands_this_episode += 1
-        if not accepted:
-            raise ValueError(f"rejected action (arms hold their last targets): {action}")
-        return self.targets()
+        return accepted
 
     def targets(self) -> tuple[Pose, Pose]:
         pipeline = self.sim.pipeline

@@ -1,7 +1,7 @@
 """Settings of the simulated DAISS system; importing this module does not import MuJoCo.
 
 `SimulationConfig` is the one definition of the simulation's rates, image sizes and
-episode length: the Robot's ``sim`` backend (``--robot.sim.*``), the gym env and
+episode length: the Robot's ``sim`` backend (``--robot.sim.simulation.*``), the gym env and
 ``--env.type=daiss`` all build theirs from it. The command path (speed caps, workspace,
 collision cylinders) and the procedure monitor (phase tracker, planner, ultrasound
 detector) are nested configs of their own, shared with the real arms.

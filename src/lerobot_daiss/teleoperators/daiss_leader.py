@@ -18,7 +18,7 @@ import time
 from functools import cached_property
 
 from lerobot.teleoperators.teleoperator import Teleoperator
-from lerobot.utils.errors import DeviceAlreadyConnectedError, DeviceNotConnectedError
+from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from lerobot_daiss import features
 from lerobot_daiss.control.reference_mapping import ReferenceMapping
@@ -80,22 +80,24 @@ class DaissLeader(Teleoperator):
     def configure(self) -> None:
         """Nothing to set beyond `connect`."""
 
+    @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:
-        if self.is_connected:
-            raise DeviceAlreadyConnectedError(f"{self} is already connected")
         c = self.config
         if c.backend == "ndi":
             from lerobot_daiss.teleoperators.ndi_tracker import NDITrackerConfig, NDITrackerReader
 
             reader = NDITrackerReader(
                 NDITrackerConfig(
-                    c.serial_port, list(c.rom_files), list(TOOL_NAMES), c.silence_timeout_s
+                    c.ndi.serial_port,
+                    list(c.ndi.rom_files),
+                    list(TOOL_NAMES),
+                    c.ndi.silence_timeout_s,
                 )
             )
             reader.connect()
             source = reader
         elif c.backend == "replay":
-            source = ReplayTracker(c.replay_path, list(TOOL_NAMES))
+            source = ReplayTracker(c.replay.path, list(TOOL_NAMES))
         else:
             from lerobot_daiss.teleoperators.simulated_operator import SimulatedOperator
 
@@ -106,9 +108,8 @@ class DaissLeader(Teleoperator):
         self._episode = None
         logger.info("%s connected (backend %s)", self, c.backend)
 
+    @check_if_not_connected
     def get_action(self) -> dict:
-        if not self.is_connected:
-            raise DeviceNotConnectedError(f"{self} is not connected; call connect() first")
         snapshot = follower_link.latest(self.config.follower_id)
         if snapshot is None:
             raise RuntimeError(
@@ -156,9 +157,8 @@ class DaissLeader(Teleoperator):
     def send_feedback(self, feedback: dict) -> None:
         """The tools are passive: no feedback."""
 
+    @check_if_not_connected
     def disconnect(self) -> None:
-        if not self.is_connected:
-            raise DeviceNotConnectedError(f"{self} is not connected")
         if self.config.backend == "ndi":
             self._source.close()
         if self._log is not None:

@@ -227,6 +227,8 @@ def test_a_driver_error_stops_both_arms_and_submit_raises_it(fakes, kind, failin
         with pytest.raises(kind, match=f"{broken.name} at .*arm control loop stopped") as raised:
             loop.submit(PROBE_MEASURED, NEEDLE_MEASURED)
         assert raised.value.__cause__ is injected
+    with pytest.raises(kind, match="arm control loop stopped"):  # what the Robot's hold checks
+        loop.check_running()
 
     loop.stop()  # joins; the loop error is not raised again here
     broken.failure = None

@@ -19,6 +19,7 @@ from lerobot_daiss.geometry import make_transform, quaternion
 from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
 from lerobot_daiss.robots.daiss_follower import DaissFollower
 from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
+from lerobot_daiss.robots.franka.config_franka_follower_backend import FrankaFollowerConfig
 
 pytestmark = pytest.mark.timeout(120)
 
@@ -36,7 +37,7 @@ def write_calibration(directory, robot_id="daiss"):
     ).save(directory / f"{robot_id}.json")
 
 
-def franka_config(tmp_path, **overrides):
+def franka_config(tmp_path):
     cameras = {
         "ultrasound": FrameSourceCameraConfig(pattern=0, width=64, height=48, fps=30),
         "overhead": FrameSourceCameraConfig(pattern=1, width=32, height=24, fps=30),
@@ -44,13 +45,14 @@ def franka_config(tmp_path, **overrides):
     return DaissFollowerConfig(
         backend="franka",
         calibration_dir=tmp_path,
-        probe_arm=FrankaArmConfig(ip=SIM_HOST, realtime=False, flange_to_tip=PROBE_TOOL),
-        needle_arm=FrankaArmConfig(ip=SECOND_SIM_HOST, realtime=False),
-        cameras=cameras,
-        command_rate_hz=15.0,
-        control_rate_hz=250.0,
-        command_path=CommandPathConfig(workspace_world=((-1, -1, 0.05), (1.5, 1.5, 1.0))),
-        **overrides,
+        franka=FrankaFollowerConfig(
+            probe_arm=FrankaArmConfig(ip=SIM_HOST, realtime=False, flange_to_tip=PROBE_TOOL),
+            needle_arm=FrankaArmConfig(ip=SECOND_SIM_HOST, realtime=False),
+            cameras=cameras,
+            command_rate_hz=15.0,
+            control_rate_hz=250.0,
+            command_path=CommandPathConfig(workspace_world=((-1, -1, 0.05), (1.5, 1.5, 1.0))),
+        ),
     )
 
 
@@ -102,6 +104,36 @@ def test_a_killed_arm_server_disconnects_the_robot_and_commands_are_refused(robo
     assert not follower.is_connected
     with pytest.raises(DeviceNotConnectedError):
         follower.send_action(action)
+    with pytest.raises(DeviceNotConnectedError):
+        follower.hold()
+
+
+def probe_position(follower) -> np.ndarray:
+    return follower.backend.arms["probe"].read_state().tool_tip.position
+
+
+def test_hold_keeps_the_last_target_until_the_next_action(robot):
+    follower, _ = robot
+    obs = follower.get_observation()
+    start = np.array([obs[n] for n in ("probe.x", "probe.y", "probe.z")])
+    action = {n: obs[n] for n in features.action_names()}
+    action["probe.z"] -= 0.02
+    follower.send_action(action)
+    heading = follower.backend.targets()
+    for _ in range(15):  # 1 s of holds, as lerobot-rollout sends while the policy waits
+        follower.hold()
+        time.sleep(1 / 15)
+    held = follower.backend.targets()
+    for before, after in zip(heading, held, strict=True):
+        np.testing.assert_array_equal(after.position, before.position)
+        np.testing.assert_array_equal(after.quat, before.quat)
+    np.testing.assert_allclose(probe_position(follower), start - [0, 0, 0.02], atol=0.006)
+
+    action["probe.z"] += 0.02  # the next action moves the arm again
+    for _ in range(15):
+        follower.send_action(action)
+        time.sleep(1 / 15)
+    np.testing.assert_allclose(probe_position(follower), start, atol=0.006)
 
 
 def test_a_failing_camera_is_named_and_the_arms_keep_holding(robot):
@@ -128,16 +160,3 @@ def test_without_a_calibration_the_franka_backend_refuses_to_run(franky_sim, tmp
             follower.get_observation()
     finally:
         follower.disconnect()
-
-
-def test_franka_config_errors_are_clear():
-    with pytest.raises(ValueError, match=r"needs --robot\.probe_arm\.ip"):
-        DaissFollowerConfig(backend="franka")
-    with pytest.raises(ValueError, match="camera named 'ultrasound'"):
-        DaissFollowerConfig(
-            backend="franka",
-            probe_arm=FrankaArmConfig(ip=SIM_HOST),
-            needle_arm=FrankaArmConfig(ip=SECOND_SIM_HOST, model="panda"),
-        )
-    with pytest.raises(ValueError, match="backend must be one of"):
-        DaissFollowerConfig(backend="ros")

@@ -30,12 +30,9 @@ from arm_checks import (
 )
 
 from lerobot_daiss.geometry import Pose, pose_to_transform
-from lerobot_daiss.robots.franka.arm_driver import (
-    ArmConnectionError,
-    ArmMotionError,
-    make_arm_driver,
-)
+from lerobot_daiss.robots.franka.arm_driver import ArmConnectionError, ArmMotionError
 from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
+from lerobot_daiss.robots.franka.drivers import make_arm_driver
 from lerobot_daiss.robots.franka.franky_driver import FrankyArmDriver
 
 UNREACHABLE_HOST = "127.0.0.9"

@@ -21,12 +21,9 @@ import pytest
 from arm_checks import SIM_HOST, flange_from_dh, hardware_ip, offset_goal, pose_errors, stream
 
 from lerobot_daiss.geometry import pose_to_transform, quaternion, transform_to_pose
-from lerobot_daiss.robots.franka.arm_driver import (
-    ArmConnectionError,
-    ArmMotionError,
-    make_arm_driver,
-)
+from lerobot_daiss.robots.franka.arm_driver import ArmConnectionError, ArmMotionError
 from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
+from lerobot_daiss.robots.franka.drivers import make_arm_driver
 from lerobot_daiss.robots.franka.franky_driver import FrankyArmDriver
 from lerobot_daiss.robots.franka.panda_driver import PandaArmDriver, import_panda_py
 

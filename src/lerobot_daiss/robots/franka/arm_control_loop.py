@@ -39,9 +39,9 @@ class DualArmControlLoop:
     - `stop` ends the thread and stops both arms (each brought to rest, holding its pose).
     - An exception in the loop (a driver's `ArmConnectionError` or `ArmMotionError`) ends
       streaming to **both** arms: the thread stops every arm still connected, so the other
-      arm holds. The exception is kept in `error` and raised again by every `submit` until
-      the next `start`, as the same `ArmDriverError` type (or RuntimeError for anything
-      else), chained to the original.
+      arm holds. The exception is kept in `error` and raised again by every `submit` (and
+      `check_running`) until the next `start`, as the same `ArmDriverError` type (or
+      RuntimeError for anything else), chained to the original.
 
     The pipeline's target queues must interpolate at ``rate`` (their ``control_period`` is
     ``1 / rate``), else the Cartesian speed caps would not hold.
@@ -119,9 +119,15 @@ class DualArmControlLoop:
     def submit(self, probe: Pose, needle: Pose) -> SubmitResult:
         """Queue tool-tip targets (probe: FR3 base frame, needle: Panda base frame).
 
-        Raises the loop's `error` again (see the class docstring), RuntimeError when not
-        running, ValueError for a malformed command (nothing queued).
+        Raises as `check_running`, and ValueError for a malformed command (nothing queued).
         """
+        self.check_running()
+        with self._lock:
+            return self.pipeline.submit(probe, needle)
+
+    def check_running(self) -> None:
+        """Raise the loop's `error` again (see the class docstring), or RuntimeError when
+        it is not running."""
         error = self._error
         if error is not None:
             if isinstance(error, ArmDriverError):
@@ -131,8 +137,6 @@ class DualArmControlLoop:
             raise RuntimeError(f"arm control loop stopped: {error!r}") from error
         if not self.is_running:
             raise RuntimeError("the arm control loop is not running; call start() first")
-        with self._lock:
-            return self.pipeline.submit(probe, needle)
 
     def stop(self) -> None:
         """End the thread, then stop both arms (those still connected); safe to call twice.

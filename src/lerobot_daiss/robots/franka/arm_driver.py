@@ -331,14 +331,3 @@ class ArmDriver(ABC):
             self._stream = None
             self._fault = exc
             raise self._motion_error(f"{action} failed: {exc}; call recover()") from exc
-
-
-def make_arm_driver(config: FrankaArmConfig, name: str) -> ArmDriver:
-    """The driver for ``config.model``: franky for the FR3, panda-python for the Panda."""
-    if config.model == "fr3":
-        from lerobot_daiss.robots.franka.franky_driver import FrankyArmDriver
-
-        return FrankyArmDriver(config, name)
-    from lerobot_daiss.robots.franka.panda_driver import PandaArmDriver
-
-    return PandaArmDriver(config, name)

@@ -27,12 +27,12 @@ from lerobot_daiss.control.calibration import (
     observe_board,
 )
 from lerobot_daiss.geometry import Pose, pose_to_transform
-from lerobot_daiss.perception.ultrasound_features import ImagingGeometry
+from lerobot_daiss.perception import ImagingGeometry
 from lerobot_daiss.procedure_monitor import ProcedureMonitor
-from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
 from lerobot_daiss.robots.follower_backend import FollowerBackend, FollowerFrame
 from lerobot_daiss.robots.franka.arm_control_loop import DualArmControlLoop
-from lerobot_daiss.robots.franka.arm_driver import make_arm_driver
+from lerobot_daiss.robots.franka.config_franka_follower_backend import FrankaFollowerConfig
+from lerobot_daiss.robots.franka.drivers import make_arm_driver
 
 logger = logging.getLogger(__name__)
 
@@ -40,7 +40,7 @@ WRIST_CAMERAS = {"probe": "probe_wrist", "needle": "needle_wrist"}
 
 
 class FrankaFollowerBackend(FollowerBackend):
-    def __init__(self, config: DaissFollowerConfig, prompt=input):
+    def __init__(self, config: FrankaFollowerConfig, prompt=input):
         self.config = config
         self.arms = {
             "probe": make_arm_driver(config.probe_arm, "probe_arm"),
@@ -151,6 +151,11 @@ class FrankaFollowerBackend(FollowerBackend):
         pipeline = self._running_loop().pipeline
         return pipeline.probe_queue.goal, pipeline.needle_queue.goal
 
+    def hold(self) -> None:
+        """Submit nothing: the control loop keeps streaming the pipeline's targets. Raises
+        the loop's error if it stopped (the arms are then already stopped)."""
+        self._running_loop().check_running()
+
     def calibrate(self) -> BaseToBaseCalibration:
         """Guided hand-eye calibration against the shared chessboard (see module doc)."""
         c = self.config
@@ -164,7 +169,7 @@ class FrankaFollowerBackend(FollowerBackend):
                 raise ValueError(f"calibration needs a wrist camera named {camera_name!r}")
             if len(c.wrist_intrinsics.get(camera_name, ())) != 4:
                 raise ValueError(
-                    f"calibration needs --robot.wrist_intrinsics with fx fy cx cy (px) of "
+                    f"calibration needs --robot.franka.wrist_intrinsics with fx fy cx cy (px) of "
                     f"{camera_name!r}, got {c.wrist_intrinsics}"
                 )
             fx, fy, cx, cy = c.wrist_intrinsics[camera_name]
