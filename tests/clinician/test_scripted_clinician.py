@@ -5,17 +5,17 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from lerobot_daiss.clinician.scripted_clinician import (
-    ClinicianConfig,
-    ScriptedClinician,
+from lerobot_daiss.clinician.config_clinician import ClinicianConfig
+from lerobot_daiss.clinician.lesion_view import (
+    largest_section,
     lesion_at_plan,
     lesion_cluster,
     needle_plane_offset,
-    nominal_fr3_T_panda,
 )
+from lerobot_daiss.clinician.scripted_clinician import ScriptedClinician, nominal_fr3_T_panda
 from lerobot_daiss.evaluation.expert_eval import run_episode, summarize
-from lerobot_daiss.geometry import quaternion
-from lerobot_daiss.perception.ultrasound_features import TargetDetection, image_point_to_frame
+from lerobot_daiss.geometry import Pose, quaternion
+from lerobot_daiss.perception import TargetDetection, image_point_to_frame
 from lerobot_daiss.phases import Phase
 from lerobot_daiss.sim.config_simulation import SimulationConfig
 from lerobot_daiss.sim.phantom import PhantomSpec
@@ -108,19 +108,32 @@ def test_needle_plane_offset_keeps_a_final_view_of_the_lesion():
 
 def test_lesion_counts_only_where_the_plan_puts_it(sim):
     obs = sim.reset(4)
-    probe_p, probe_q = obs.state[0:3].astype(float), obs.state[3:7].astype(float)
-    rot = quaternion.to_matrix(probe_q / np.linalg.norm(probe_q))
+    probe = Pose.from_vector(obs.state[:7])
     lateral, depth = 0.002, 0.03
-    plan = replace(obs.plan, target=image_point_to_frame(lateral, depth, rot, probe_p))
+    target = image_point_to_frame(lateral, depth, quaternion.to_matrix(probe.quat), probe.position)
     contact = replace(obs.ultrasound.contact, in_contact=True)
 
     def seen_at(detected_lateral):
-        target = TargetDetection(True, 1.0, (0.0, 0.0), (detected_lateral, depth), 0.002)
-        us = replace(obs.ultrasound, contact=contact, target=target)
-        return lesion_at_plan(replace(obs, plan=plan, ultrasound=us), 0.0025)
+        detection = TargetDetection(True, 1.0, (0.0, 0.0), (detected_lateral, depth), 0.002)
+        us = replace(obs.ultrasound, contact=contact, target=detection)
+        return lesion_at_plan(us, probe, target, 0.0025)
 
     assert seen_at(lateral + 0.001)
     assert not seen_at(lateral + 0.005)
+
+
+def test_needle_holds_still_in_its_own_base_while_the_probe_travels(sim):
+    """The measured needle pose is taken to the FR3 base and the command back to the Panda
+    base: at the start the needle command is the measured pose (plus tremor)."""
+    obs = sim.reset(4)
+    expert = ScriptedClinician(4, sim.fr3_T_panda)
+    expert.reset(obs)
+    action = expert.act(obs)
+    measured = Pose.from_vector(obs.state[7:14])
+    np.testing.assert_allclose(action[7:10], measured.position, atol=1e-3)
+    assert quaternion.angle_between(action[10:14], measured.quat) < 1e-6
+    probe_step = np.linalg.norm(action[:3] - obs.state[:3])
+    assert 1e-3 < probe_step < 0.06 * 1.25 / 15 + 1e-3  # one frame of travel, plus tremor
 
 
 def test_lesion_cluster_is_the_structure_seen_over_a_range_of_elevations():
@@ -135,3 +148,37 @@ def test_lesion_cluster_is_the_structure_seen_over_a_range_of_elevations():
     np.testing.assert_array_equal(cluster, [False] * len(speckle) + [True] * len(lesion))
     assert lesion_cluster(speckle, c) is None  # a patch alone is not taken for the lesion
     assert lesion_cluster([], c) is None
+
+
+SMALL_LESION_SWEEP_MM = (
+    (2.205, 0.862),
+    (2.394, 1.021),
+    (2.735, 1.007),
+    (2.873, 0.968),
+    (3.049, 1.126),
+    (3.124, 0.961),
+    (3.325, 1.158),
+    (3.437, 1.025),
+    (3.577, 1.145),
+)
+"""Seed 22's lesion sightings under MuJoCo 4.1, ``(elevation, radius)`` mm: a 4.5 mm lesion
+shows only within ±0.7 mm of its centre (at 2.92 mm), where its radius hardly changes."""
+
+
+def test_largest_section_of_a_small_lesion_is_the_middle_of_where_it_showed():
+    sightings = [(1e-3 * s, 1e-3 * r, 0.0, 0.03) for s, r in SMALL_LESION_SWEEP_MM]
+    section = largest_section(sightings)
+    # a quadratic fit of these radii peaks far outside them (near 11 mm): not the centre
+    assert section.elevation == pytest.approx(0.5 * (2.205e-3 + 3.577e-3))
+    assert abs(section.elevation - 2.916e-3) < 0.1e-3
+    assert section.radius == pytest.approx(1.158e-3)
+
+
+def test_largest_section_of_a_large_lesion_is_the_vertex_of_its_radii():
+    centre, radius = 0.0012, 0.004
+    s = centre + np.linspace(-0.0035, 0.002, 30)  # the sweep stopped short of one side
+    radii = np.sqrt(radius**2 - (s - centre) ** 2)
+    section = largest_section([(e, r, 0.001, 0.03) for e, r in zip(s, radii, strict=True)])
+    assert section.elevation == pytest.approx(centre, abs=1e-6)
+    assert section.radius == pytest.approx(radius, rel=1e-3)
+    assert section.lateral == pytest.approx(0.001)

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from lerobot_daiss.evaluation import tracking_eval
-from lerobot_daiss.evaluation.tracking_eval import crossing_time, minimum_jerk
+from lerobot_daiss.evaluation.tracking_eval import crossing_time
 
 KEYS = {
     "position_error_mm_mean",
@@ -79,13 +79,6 @@ def test_crossing_time_interpolates_and_reports_never():
     assert crossing_time(times, np.array([5.0, 3.0, 2.0, 0.0, 0.0])) == pytest.approx(0.25)
     assert crossing_time(times, np.array([0.5, 3.0, 2.0, 0.0, 0.0])) == 0.0
     assert math.isnan(crossing_time(times, np.full(5, 2.0)))
-
-
-def test_minimum_jerk_profile():
-    s = minimum_jerk(np.linspace(-0.5, 1.5, 9))
-    np.testing.assert_allclose(s[[0, 1, 2, -3, -2, -1]], [0, 0, 0, 1, 1, 1])
-    assert minimum_jerk(0.5) == pytest.approx(0.5)
-    assert np.all(np.diff(s) >= 0)
 
 
 def test_bad_trial_count_is_a_usage_error():

@@ -1,9 +1,10 @@
 """``daiss-safety-eval``: crossover manoeuvres and workspace excursions (paper Fig. 5).
 
 The same full path as ``daiss-tracking-eval`` (`TeleopRig`: leader tools → simulated
-tracker → reference mapping → workspace clamp → target queue → collision gate → mink IK →
-MuJoCo), 60 Hz. Each manoeuvre drives the leader tools from home along minimum-jerk
-paths, holds, returns home and rests. Kinds (drawn at random, seeded):
+tracker → the leader's docking/hold/clutch and absolute mapping → workspace clamp → target
+queue → collision gate → mink IK → MuJoCo), 60 Hz, after the tools have docked at home.
+Each manoeuvre drives the leader tools from home along minimum-jerk paths, holds, returns
+home and rests. Kinds (drawn at random, seeded):
 
 * ``crossover``: both tools swept across each other's path to the other's side;
 * ``probe_sweep`` / ``needle_sweep``: one tool sweeps through the other, which holds;
@@ -42,8 +43,7 @@ import math
 
 import numpy as np
 
-from lerobot_daiss.evaluation.tracking_eval import (
-    ARMS,
+from lerobot_daiss.evaluation.teleop_rig import (
     COMMAND_RATE_HZ,
     LEADER_HOME,
     WORLD_R_TRACKER,
@@ -52,6 +52,7 @@ from lerobot_daiss.evaluation.tracking_eval import (
     minimum_jerk,
     rotvec_quaternion,
 )
+from lerobot_daiss.features import ARMS
 from lerobot_daiss.geometry import Pose, quaternion
 from lerobot_daiss.sim.config_simulation import SimulationConfig
 from lerobot_daiss.teleoperators.simulated_tracker import SimulatedTrackerConfig
@@ -186,7 +187,7 @@ def run_manoeuvres(
     pipeline, sim = rig.pipeline, rig.sim
     gate_ = pipeline.gate
     home = dict(LEADER_HOME)
-    rig.engage(home)
+    rig.dock(home)
     planner = ManoeuvrePlanner(rig, np.random.default_rng([seed, 5]), kinds)
     kind_counts = dict.fromkeys(KINDS, 0)
     min_distance = math.inf

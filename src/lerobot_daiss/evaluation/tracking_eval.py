@@ -1,9 +1,9 @@
 """``daiss-tracking-eval``: the paper's move-and-hold tracking protocol in simulation.
 
-Full teleoperation path, one tracker frame per control tick (60 Hz): a scripted leader
-tool (tracker frame) → `SimulatedTracker` (rate, latency, jitter) → optional low-pass
-filter → `ReferenceMapping` (absolute, per arm) → `DaissSimulation.apply_action`
-(workspace clamp, `TargetQueue`, `CollisionGate`, mink IK, MuJoCo servos).
+The whole teleoperation path (`TeleopRig`: leader tools → simulated tracker → optional
+low-pass filter → the leader's docking/hold/clutch and absolute mapping → workspace clamp
+→ target queue → collision gate → mink IK → MuJoCo), one tracker frame per control tick
+(60 Hz). The tools first rest at home until both arms have docked.
 
 Each trial moves **both** leader tools at once, each from its home pose to its own random
 target (offset 1–3 cm in a random direction, rotation 1–5° about a random axis) along a
@@ -33,37 +33,21 @@ import argparse
 import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from lerobot_daiss.control import ReferenceMapping
-from lerobot_daiss.geometry import Pose, quaternion, slerp
-from lerobot_daiss.sim.config_simulation import SimulationConfig
-from lerobot_daiss.sim.simulation import DaissSimulation
-from lerobot_daiss.teleoperators.simulated_tracker import (
-    SimulatedTracker,
-    SimulatedTrackerConfig,
+from lerobot_daiss.evaluation.teleop_rig import (
+    COMMAND_RATE_HZ,
+    LEADER_HOME,
+    Frame,
+    TeleopRig,
+    interpolate,
+    minimum_jerk,
+    rotvec_quaternion,
 )
-
-ARMS = ("probe", "needle")
-COMMAND_RATE_HZ = 60.0
-"""Tracker rate = command rate = control rate: one `apply_action` per tracker frame."""
-
-WORLD_R_TRACKER = Rotation.from_euler("ZX", [90.0, -120.0], degrees=True).as_matrix()
-"""Orientation of the tracker's axes in the world (= FR3 base) frame: the camera stands
-across the table looking down at the leader stand. Known to the mapping, as after the
-tracker-to-robot registration."""
-
-LEADER_HOME = {
-    "probe": Pose(np.array([-0.10, 0.05, -1.0]), quaternion.from_matrix(np.eye(3))),
-    "needle": Pose(
-        np.array([0.10, 0.05, -1.0]),
-        quaternion.from_rotation(Rotation.from_euler("xyz", [20.0, -10.0, 30.0], True)),
-    ),
-}
-"""Home poses of the two hand-held leader tools in the tracker frame (m, wxyz)."""
+from lerobot_daiss.features import ARMS
+from lerobot_daiss.geometry import Pose, quaternion
+from lerobot_daiss.teleoperators.simulated_tracker import SimulatedTrackerConfig
 
 MOVE_S = 1.0
 DWELL_S = 2.0
@@ -75,128 +59,6 @@ TOL_POSITION_M = 0.5e-3
 TOL_ANGLE_RAD = math.radians(0.25)
 OFFSET_RANGE_M = (0.01, 0.03)
 ANGLE_RANGE_RAD = (math.radians(1.0), math.radians(5.0))
-
-
-def minimum_jerk(s) -> np.ndarray:
-    """Minimum-jerk progress ``10s³ − 15s⁴ + 6s⁵`` of a normalised time ``s`` in [0, 1]."""
-    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
-    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
-
-
-def interpolate(start: Pose, goal: Pose, alpha: float) -> Pose:
-    """LERP/SLERP between two poses at progress ``alpha``."""
-    return Pose(
-        start.position + alpha * (goal.position - start.position),
-        slerp(start.quat, goal.quat, alpha),
-    )
-
-
-def rotvec_quaternion(rotvec) -> np.ndarray:
-    """Scalar-first unit quaternion of a rotation vector (rad)."""
-    return quaternion.from_rotation(Rotation.from_rotvec(np.asarray(rotvec, dtype=float)))
-
-
-class PoseLowPass:
-    """First-order low-pass of a pose stream at a fixed rate: EMA on position, SLERP on
-    orientation, ``alpha = 1 − exp(−2π f_c / rate)``. ``cutoff_hz = 0`` passes through."""
-
-    def __init__(self, cutoff_hz: float, rate_hz: float):
-        if not (math.isfinite(cutoff_hz) and cutoff_hz >= 0.0):
-            raise ValueError(f"filter cutoff must be ≥ 0 Hz, got {cutoff_hz}")
-        self.alpha = 1.0 if cutoff_hz == 0.0 else 1.0 - math.exp(-2 * math.pi * cutoff_hz / rate_hz)
-        self.state: Pose | None = None
-
-    def __call__(self, pose: Pose) -> Pose:
-        if self.state is None or self.alpha >= 1.0:
-            self.state = pose
-        else:
-            self.state = interpolate(self.state, pose, self.alpha)
-        return self.state
-
-
-@dataclass
-class Frame:
-    """One control tick: leader and command at ``time_s``, follower one tick later."""
-
-    time_s: float
-    leader: dict[str, Pose]
-    """True leader poses (tracker frame)."""
-    command: dict[str, Pose]
-    """Mapped commands submitted (each arm's base frame)."""
-    measured: dict[str, Pose]
-    """Measured tool-tip poses after the tick (each arm's base frame)."""
-
-
-class TeleopRig:
-    """Leader tools → `SimulatedTracker` → filter → `ReferenceMapping` → `DaissSimulation`.
-
-    `step(leader_poses)` runs one tracker frame / control tick. A tool the tracker does
-    not see keeps its arm's last command (the real teleoperator's behaviour).
-    """
-
-    def __init__(
-        self,
-        seed: int,
-        tracker_config: SimulatedTrackerConfig | None = None,
-        sim_config: SimulationConfig | None = None,
-        filter_hz: float = 0.0,
-    ):
-        self.sim_config = sim_config or SimulationConfig(
-            policy_rate_hz=COMMAND_RATE_HZ, control_rate_hz=COMMAND_RATE_HZ
-        )
-        self.sim = DaissSimulation(self.sim_config)
-        self.sim.reset(seed)
-        self.dt = 1.0 / self.sim_config.policy_rate_hz
-        self.tracker = SimulatedTracker(tracker_config or SimulatedTrackerConfig(seed=seed))
-        panda_R_world = self.sim.fr3_T_panda[:3, :3].T
-        self.mappings = {
-            "probe": ReferenceMapping(WORLD_R_TRACKER),
-            "needle": ReferenceMapping(panda_R_world @ WORLD_R_TRACKER),
-        }
-        self.filters = {arm: PoseLowPass(filter_hz, 1.0 / self.dt) for arm in ARMS}
-        probe, needle = self.sim.measured_tool_poses()
-        self.commands = {"probe": probe, "needle": needle}
-        self.time_s = 0.0
-
-    @property
-    def pipeline(self):
-        return self.sim.pipeline
-
-    def engage(self, leader: Mapping[str, Pose], max_wait_s: float = 1.0) -> None:
-        """Hold the arms until the tracker sees both tools, then engage both mappings on
-        those readings and the arms' current targets (the clutch)."""
-        while True:
-            reading = self.tracker.update(self.time_s, leader)
-            if all(reading.tools[arm].visible for arm in ARMS):
-                break
-            if self.time_s > max_wait_s:
-                raise RuntimeError(f"the tracker did not see both tools within {max_wait_s} s")
-            self._apply()
-        queues = {"probe": self.pipeline.probe_queue, "needle": self.pipeline.needle_queue}
-        for arm in ARMS:
-            tool = reading.tools[arm]
-            seen = self.filters[arm](Pose(tool.position_m, tool.quaternion_wxyz))
-            self.mappings[arm].engage(seen, queues[arm].goal)
-            self.commands[arm] = queues[arm].goal
-
-    def step(self, leader: Mapping[str, Pose]) -> Frame:
-        """One tick: track ``leader`` (true poses, tracker frame), map, execute."""
-        time_s = self.time_s
-        reading = self.tracker.update(time_s, leader)
-        for arm in ARMS:
-            tool = reading.tools[arm]
-            if tool.visible:
-                seen = self.filters[arm](Pose(tool.position_m, tool.quaternion_wxyz))
-                self.commands[arm] = self.mappings[arm].target(seen)
-        command = dict(self.commands)
-        self._apply()
-        probe, needle = self.sim.measured_tool_poses()
-        return Frame(time_s, dict(leader), command, {"probe": probe, "needle": needle})
-
-    def _apply(self) -> None:
-        action = np.concatenate([self.commands[arm].as_vector() for arm in ARMS])
-        self.sim.apply_action(action)
-        self.time_s += self.dt
 
 
 def crossing_time(times: np.ndarray, error: np.ndarray) -> float:
@@ -275,7 +137,7 @@ def run_trials(
     rig = TeleopRig(seed, tracker_config, filter_hz=filter_hz)
     rng = np.random.default_rng([seed, 4])
     home = dict(LEADER_HOME)
-    rig.engage(home)
+    rig.dock(home)
     for _ in range(round(REST_S / rig.dt)):
         rig.step(home)
     results = []

@@ -33,7 +33,7 @@ class SimulatedOperator:
 
     def __init__(self, config: DaissLeaderConfig):
         self.config = config
-        self.tracker = SimulatedTracker(config.tracker)
+        self.tracker = SimulatedTracker(config.sim.tracker)
         self._intent = {
             name: ReferenceMapping(config.rotation(f"{name}_tracker_to_base"), config.scale)
             for name in TOOL_NAMES
@@ -47,11 +47,11 @@ class SimulatedOperator:
                 "teleop backend=sim needs robot backend=sim: the simulated clinician watches "
                 "the simulated ultrasound image"
             )
-        self.clinician = ScriptedClinician(seed=self.config.seed + snapshot.episode)
+        self.clinician = ScriptedClinician(seed=self.config.sim.seed + snapshot.episode)
         self.clinician.reset(snapshot.observation)
         self._intent["probe"].engage(DOCK_POSES["probe"], snapshot.probe_target)
         self._intent["needle"].engage(DOCK_POSES["needle"], snapshot.needle_target)
-        self.tracker.reset(self.config.tracker.seed + snapshot.episode)
+        self.tracker.reset(self.config.sim.tracker.seed + snapshot.episode)
 
     def read(self, snapshot: FollowerSnapshot, engaged: bool) -> TrackerReading:
         """The tracker's reading at the snapshot's (simulated) time; the clinician acts on
