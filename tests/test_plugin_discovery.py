@@ -16,6 +16,7 @@ CLI_OF_KIND = {
     "env": "lerobot-train",
     "robot": "lerobot-record",
     "teleop": "lerobot-record",
+    "strategy": "lerobot-rollout",
 }
 
 

@@ -12,7 +12,8 @@ from typing import NamedTuple
 
 class PluginType(NamedTuple):
     kind: str
-    """LeRobot's config group: ``robot``, ``teleop``, ``env`` or ``policy``."""
+    """LeRobot's config group: ``robot``, ``teleop``, ``env``, ``policy`` or ``strategy``
+    (``lerobot-rollout --strategy.type``)."""
     name: str
     """The choice on the command line, e.g. ``--policy.type=phase_act``."""
     module: str
@@ -24,6 +25,8 @@ PLUGIN_TYPES: tuple[PluginType, ...] = (
     PluginType("env", "daiss", "lerobot_daiss.envs.configuration_daiss"),
     PluginType("robot", "daiss_follower", "lerobot_daiss.robots.config_daiss_follower"),
     PluginType("teleop", "daiss_leader", "lerobot_daiss.teleoperators.config_daiss_leader"),
+    PluginType("strategy", "daiss_base", "lerobot_daiss.rollout.config_daiss_rollout"),
+    PluginType("strategy", "daiss_episodic", "lerobot_daiss.rollout.config_daiss_rollout"),
 )
 
 

@@ -6,9 +6,7 @@
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
+import json
 from pathlib import Path
 
 import pytest
@@ -18,13 +16,13 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.policies import make_policy, make_pre_post_processors
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from lerobot_cli import BIN, run_cli
 from lerobot_daiss.features import IMAGE_KEYS, image_feature_key, state_names
 from lerobot_daiss.policies.phase_act import PhaseACTPolicy
 from lerobot_daiss.testing.synthetic_dataset import DEFAULT_REPO_ID
 
 pytestmark = pytest.mark.slow
 
-BIN = Path(sys.executable).parent
 TRAIN_CONFIG = Path(__file__).parents[2] / "configs" / "train_phase_act.yaml"
 
 
@@ -41,17 +39,9 @@ def _train_args(root: Path, out: Path, steps: int) -> list[str]:
         f"--save_freq={steps}",
         "--log_freq=1",
         "--num_workers=0",
-        "--wandb.enable=false",
+        "--trackio.enable=false",
         "--policy.phase_loss_weights=[1,2,1,2]",
     ]
-
-
-def _run(cmd: list[str], timeout: float) -> str:
-    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
-    log = proc.stdout + proc.stderr
-    assert proc.returncode == 0, log[-4000:]
-    return log
 
 
 class _EvalEnvConfig(EnvConfig):
@@ -97,7 +87,7 @@ def test_lerobot_train_then_load(dataset_root, tmp_path):
         f"--config_path={TRAIN_CONFIG}",
         *_train_args(dataset_root, out, steps=5),
     ]
-    log = _run(cmd, 300)
+    log = run_cli(cmd, 300)
     for key in ("probe_loss", "needle_loss", "loss_anatomical_scanning", "phase_head_acc"):
         assert key in log
     checkpoint = out / "checkpoints" / "last" / "pretrained_model"
@@ -113,7 +103,7 @@ def test_lerobot_train_then_load(dataset_root, tmp_path):
     assert action.shape == (1, 14) and torch.isfinite(action).all()
 
     # The real lerobot-eval on the simulated procedure (a short episode).
-    log = _run(
+    log = run_cli(
         [
             str(BIN / "lerobot-eval"),
             f"--policy.path={checkpoint}",
@@ -145,8 +135,13 @@ def test_lerobot_train_ddp_two_cpu_processes(dataset_root, tmp_path):
         str(BIN / "lerobot-train"),
         *_train_args(dataset_root, out, steps=20),
     ]
-    log = _run(cmd, 300)
-    assert "Effective batch size: 4 x 2 = 8" in log
+    log = run_cli(cmd, 300)
+    assert "Effective batch size: 4 x 2 dp workers" in log
     assert "step:20 " in log
+    # the checkpoint records the data-parallel group that produced it
+    state = json.loads(
+        (out / "checkpoints" / "last" / "training_state" / "training_step.json").read_text()
+    )
+    assert state["step"] == 20 and state["dp_world_size"] == 2
     policy = PhaseACTPolicy.from_pretrained(out / "checkpoints" / "last" / "pretrained_model")
     assert all(torch.isfinite(p).all() for p in policy.parameters())
