@@ -12,7 +12,21 @@ export MUJOCO_GL ?= egl
 export LP_NUM_THREADS ?= 0
 export PYTHONHASHSEED := 0
 
-.PHONY: venv test test-fast demo lint format bench clean
+.PHONY: venv system-deps test test-fast demo lint format bench clean
+
+# LeRobot decodes dataset videos with torchcodec, which loads FFmpeg's shared libraries (4-7);
+# without them it falls back to PyAV and prints a warning at every start. As root with apt,
+# set-up installs Debian's ffmpeg (once); elsewhere it says what to install.
+system-deps:
+	@if ldconfig -p 2>/dev/null | grep -q 'libavcodec\.so\.'; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		echo "set-up: installing Debian's ffmpeg (FFmpeg libraries for torchcodec's video decoding)"; \
+		apt-get update -qq && DEBIAN_FRONTEND=noninteractive \
+			apt-get install -y -qq --no-install-recommends ffmpeg >/dev/null; \
+	else \
+		echo "set-up: no FFmpeg libraries; LeRobot will decode video with PyAV (slower) and warn" \
+			"once at start. Install FFmpeg 4-7 (apt install ffmpeg, brew install ffmpeg) for torchcodec."; \
+	fi
 
 venv: $(STAMP)
 
@@ -23,15 +37,15 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-test: $(STAMP)
+test: $(STAMP) system-deps
 	$(VENV)/bin/python -m pytest -q
 
-test-fast: $(STAMP)
+test-fast: $(STAMP) system-deps
 	$(VENV)/bin/python -m pytest -q -m 'not slow'
 
 # The scripted clinician runs the whole procedure on the embedded simulation (JSON line:
 # success rate, targeting error, phase durations).
-demo: $(STAMP)
+demo: $(STAMP) system-deps
 	$(VENV)/bin/daiss-expert-eval --n-episodes 5 --start-seed 100
 
 lint: $(STAMP)

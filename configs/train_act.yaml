@@ -5,7 +5,6 @@
 # trained from scratch here (no weight download: pretrained_backbone_weights is null).
 dataset:
   repo_id: daiss/sim_demos
-  video_backend: pyav
 policy:
   type: act
   device: cpu
@@ -18,5 +17,8 @@ num_workers: 2
 log_freq: 100
 save_freq: 5000
 seed: 1000
-wandb:
+# Trackio (LeRobot's run tracker) is off; --trackio.enable=true keeps runs in the local
+# database (`trackio show`): push_to_hub is false, nothing leaves the machine.
+trackio:
   enable: false
+  push_to_hub: false

@@ -118,5 +118,25 @@ def test_lerobot_env_config_maps_features_to_dataset_names():
     assert policy_features["observation.images.ultrasound"].shape == (3, 128, 128)
     assert policy_features["observation.images.overhead"].shape == (3, 96, 128)
     assert cfg.gym_id == ENV_ID
-    with pytest.raises(ValueError, match="15 Hz"):
+    with pytest.raises(ValueError, match="policy rate"):
         DaissEnvConfig(fps=30)
+
+
+def test_env_config_takes_image_sizes_and_episode_length_from_the_simulation_config():
+    from lerobot.envs.utils import env_to_policy_features
+
+    from lerobot_daiss.envs.configuration_daiss import DaissEnvConfig
+
+    cfg = DaissEnvConfig(sim=SimulationConfig(camera_height=48, camera_width=64, episode_s=2.0))
+    assert env_to_policy_features(cfg)["observation.images.overhead"].shape == (3, 48, 64)
+    assert env_to_policy_features(cfg)["observation.images.ultrasound"].shape == (3, 128, 128)
+    assert cfg.episode_length == 30 and cfg.gym_kwargs["max_episode_steps"] == 30
+    env = gym.make(cfg.gym_id, disable_env_checker=True, **cfg.gym_kwargs)
+    obs, _ = env.reset(seed=0)
+    assert obs["pixels"]["overhead"].shape == (48, 64, 3)
+    for _ in range(29):
+        *_, truncated, _ = env.step(np.asarray(obs["agent_pos"][:14]))
+        assert not truncated
+    *_, truncated, _ = env.step(np.asarray(obs["agent_pos"][:14]))
+    assert truncated
+    env.close()

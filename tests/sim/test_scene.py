@@ -250,3 +250,22 @@ def test_sim_assets_dir_honours_the_environment_variable(tmp_path, monkeypatch):
     (tmp_path / "scene.xml").write_text("<mujoco/>")
     monkeypatch.setenv(ASSETS_ENV_VAR, str(tmp_path))
     assert sim_assets_dir() == tmp_path
+
+
+def test_a_rendered_frame_then_torch_policies_import_in_one_process():
+    """Mesa's llvmpipe and Triton each bring an LLVM: Triton imported after the first
+    frame used to segfault the process (`load_triton_before_mesa`)."""
+    import subprocess
+    import sys
+
+    code = (
+        "from lerobot_daiss.sim.scene import DaissScene\n"
+        "scene = DaissScene()\n"
+        "scene.reset(0)\n"
+        "scene.render('overhead', 48, 64)\n"
+        "import lerobot.policies\n"
+        "print('imported')\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "imported" in proc.stdout

@@ -2,7 +2,7 @@
 
 Frames (metres; quaternions scalar-first ``(qw, qx, qy, qz)``):
 
-* **world** = the FR3 base frame, the system's common frame (DESIGN.md). +x points from
+* **world** = the FR3 base frame, the system's common frame (docs/architecture.md). +x points from
   the FR3 towards the phantom, +z up, z = 0 is the table top.
 * **base**: each arm's own base frame. The FR3 base is the world origin; the Panda base is
   at (1, 0.4, 0), turned -140 deg about z (facing the phantom diagonally), and
@@ -29,6 +29,7 @@ feature names.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import sys
 from dataclasses import dataclass
@@ -153,6 +154,18 @@ def _matrix_quaternion(rotation: np.ndarray) -> np.ndarray:
     quaternion = np.empty(4)
     mujoco.mju_mat2Quat(quaternion, np.ascontiguousarray(rotation).reshape(9))
     return quaternion
+
+
+def load_triton_before_mesa() -> None:
+    """Import Triton, if installed, before the first offscreen renderer.
+
+    On CPU, MuJoCo's EGL/OSMesa rendering runs on Mesa's llvmpipe, which loads its LLVM;
+    Triton (which torch's CUDA builds bring) links its own, and importing it after Mesa's
+    crashes the process (a segfault in ``import triton``, e.g. when a policy is imported
+    after the first rendered frame). Imported first, both coexist. Costs ~0.1 s once.
+    """
+    if "triton" not in sys.modules and importlib.util.find_spec("triton") is not None:
+        import triton  # noqa: F401
 
 
 class DaissScene:
@@ -372,6 +385,7 @@ class DaissScene:
             raise ValueError(f"unknown camera {camera_name!r}; valid names: {CAMERA_NAMES}")
         renderer = self._renderers.get((height, width))
         if renderer is None:
+            load_triton_before_mesa()
             renderer = mujoco.Renderer(self.model, height, width)
             self._renderers[(height, width)] = renderer
         renderer.update_scene(self.data, camera=_MODEL_CAMERA[camera_name])
@@ -402,6 +416,7 @@ class DaissScene:
             quality = self.model.vis.quality
             nominal, quality.offsamples = quality.offsamples, samples
             try:
+                load_triton_before_mesa()
                 renderer = mujoco.Renderer(self.model, *big)
             finally:
                 quality.offsamples = nominal
