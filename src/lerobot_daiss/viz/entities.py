@@ -1,0 +1,47 @@
+"""The Rerun entity tree of the DAISS view: one definition of the paths the frame logger
+writes and the blueprint lays out (and the tests read back).
+
+``world`` is the FR3 (probe arm) base frame, +z up, metres. Entities under ``world/probe``
+and ``world/needle`` are given in that tool-tip frame (their parent's `Transform3D`);
+those under ``world/panda_base`` in the Panda (needle arm) base frame; the rest of
+``world`` in the FR3 base frame. ``plots/<arm>`` holds each arm's tool-tip position in its
+own base frame, as the dataset stores it.
+"""
+
+from lerobot_daiss.features import ARMS, IMAGE_KEYS
+
+TIMELINES = ("frame_index", "timestamp")
+"""The dataset's frame index (a sequence) and its timestamp (a duration, s from the start of
+the episode)."""
+
+WORLD = "world"
+PHANTOM = "world/phantom"
+"""The phantom's top-surface frame; its gel block is ``PHANTOM/gel``."""
+PHANTOM_GEL = "world/phantom/gel"
+PANDA_BASE = "world/panda_base"
+TOOL = {arm: f"world/{arm}" for arm in ARMS}
+"""Tool-tip frames: the probe's transducer face centre, the needle's point."""
+IMAGING_PLANE = "world/probe/imaging_plane"
+"""The B-mode image as a textured quad in the probe tool-tip frame's x–z plane."""
+NEEDLE_SHAFT = "world/needle/shaft"
+NEEDLE_TIP = "world/needle/tip"
+WORKSPACE = {"probe": "world/workspace_probe", "needle": "world/panda_base/workspace_needle"}
+"""Each arm's workspace box, axis-aligned in that arm's base frame."""
+PATH = {arm: f"world/path_{arm}" for arm in ARMS}
+"""One segment per frame, previous to current tool tip; the blueprint shows all up to the
+time cursor, so together they draw the path travelled so far."""
+COMMANDS = "world/commands"
+"""Commanded (action) tool-tip positions, FR3 base frame."""
+COLLISION_CYLINDERS = "world/collision_cylinders"
+PLAN_POINTS = "world/plan/points"
+PLAN_LINE = "world/plan/line"
+
+PHASE = "phase"
+"""A `StateChange` at each phase switch (the phase's name)."""
+PHASE_ID = "plots/phase/id"
+LOSS_WEIGHT = "plots/phase/loss_weight"
+CLEARANCE = "plots/safety/clearance"
+"""Collision-cylinder distance minus ``2r + c`` (m): the gate blocks below zero."""
+TIP_MEASURED = {arm: f"plots/{arm}/measured" for arm in ARMS}
+TIP_COMMANDED = {arm: f"plots/{arm}/commanded" for arm in ARMS}
+CAMERA = {camera: f"cameras/{camera}" for camera in IMAGE_KEYS}

@@ -1,0 +1,47 @@
+"""Rerun's viewer (the binary rerun-sdk ships) as a child process bound to 127.0.0.1.
+
+Ultrasound images are patient data: everything the view serves (the recording's gRPC
+server and, with ``--serve-web``, the web viewer) listens on localhost only. From another
+machine, forward the ports over SSH.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import subprocess
+from pathlib import Path
+
+import rerun_cli
+
+LOCALHOST = "127.0.0.1"
+
+
+def free_port() -> int:
+    """A TCP port of 127.0.0.1 nothing listens on now."""
+    with socket.socket() as s:
+        s.bind((LOCALHOST, 0))
+        return s.getsockname()[1]
+
+
+def start_viewer(*options: str, port: int | None = None) -> tuple[subprocess.Popen, str]:
+    """Start ``rerun <options>`` with its gRPC server on 127.0.0.1:``port`` (None: a free
+    one); returns the process and the server's URL.
+
+    wgpu renders on Vulkan unless ``WGPU_BACKEND`` says otherwise: on a machine without a
+    GPU, Mesa's software driver (Debian's ``mesa-vulkan-drivers``) works.
+    """
+    port = free_port() if port is None else port
+    binary = Path(rerun_cli.__file__).with_name("rerun")
+    command = [str(binary), f"--bind={LOCALHOST}", f"--port={port}", *options]
+    env = {**os.environ, "WGPU_BACKEND": os.environ.get("WGPU_BACKEND", "vulkan")}
+    process = subprocess.Popen(
+        command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    return process, f"rerun+http://{LOCALHOST}:{port}/proxy"
+
+
+def stop_viewer(process: subprocess.Popen) -> None:
+    """Terminate a viewer `start_viewer` started and wait for it."""
+    process.terminate()
+    process.wait(timeout=10)
