@@ -1,6 +1,6 @@
 """The feature names shared by the Robot, the gym env, the dataset and the policy.
 
-One definition, in one order (DESIGN.md "Units, frames, names"):
+One definition, in one order (docs/architecture.md, "Feature contract"):
 
 * action (14): the target tool-tip pose of each arm, ``probe.*`` then ``needle.*``, each
   ``x y z`` (metres) and ``qw qx qy qz`` (scalar-first unit quaternion), in that arm's
