@@ -30,6 +30,17 @@ def test_slow_loop_warnings_become_one_explanation_and_a_count(caplog):
     assert [r.getMessage() for r in caplog.records] == [SLOW]
 
 
+def test_a_reworded_warning_is_still_held_back_without_an_error(caplog):
+    caplog.set_level(logging.INFO)
+    notice = SlowLoopNotice().install()
+    try:
+        logging.getLogger(CYCLE_TIMER_LOGGER).warning("Control loop is running slower than fps")
+    finally:
+        notice.remove()
+    assert notice.suppressed == 1
+    assert not [r for r in caplog.records if r.levelno == logging.WARNING]
+
+
 def test_the_sim_follower_installs_the_notice_only_while_connected():
     from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
     from lerobot_daiss.robots.daiss_follower import DaissFollower

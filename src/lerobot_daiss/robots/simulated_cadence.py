@@ -12,9 +12,11 @@ a count at the end.
 from __future__ import annotations
 
 import logging
+import re
 
 CYCLE_TIMER_LOGGER = "lerobot.utils.cycle_timer"
 SLOW_LOOP_MESSAGE = "Control loop is running slower"
+_ACHIEVED_RATE = re.compile(r"\(([\d.]+ Hz)\)")
 
 logger = logging.getLogger(__name__)
 
@@ -37,7 +39,7 @@ class SlowLoopNotice(logging.Filter):
                 "control is unaffected, only the wall clock runs longer. Further slow-loop "
                 "warnings are counted, not printed; for real-time pace free a core "
                 "(OMP_NUM_THREADS=1, no other heavy process).",
-                record.getMessage().split("(")[1].split(")")[0],
+                rate.group(1) if (rate := _ACHIEVED_RATE.search(record.getMessage())) else "?",
             )
         self.suppressed += 1
         return False
