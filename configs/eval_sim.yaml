@@ -1,10 +1,12 @@
-# lerobot-eval --config_path=configs/eval_sim.yaml \
-#     --policy.path=outputs/train/phase_act/checkpoints/last/pretrained_model
-# Held-out seeds: the demonstrations were recorded on seeds 0…N-1; evaluation starts at 1000.
+# daiss-eval --config_path=configs/eval_sim.yaml --policy.path=checkpoints/phase_act_sim
+# (or lerobot-eval with the same arguments: daiss-eval runs LeRobot's evaluation, then writes
+# daiss_eval.json and daiss_eval_episodes.csv beside its eval_info.json).
+# Seeds: demonstrations are recorded on seeds 0…N-1, 1000-1009 are for tuning, and the
+# reported results use 2000-2049, which neither training nor tuning ever saw.
 env:
   type: daiss
 eval:
-  n_episodes: 10
+  n_episodes: 50
   batch_size: 1
-seed: 1000
+seed: 2000
 output_dir: outputs/eval/phase_act

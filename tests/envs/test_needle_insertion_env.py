@@ -4,6 +4,7 @@ import pytest
 
 import lerobot_daiss.envs  # noqa: F401  (registers the gym id)
 from lerobot_daiss import features
+from lerobot_daiss.clinician.scripted_clinician import ScriptedClinician
 from lerobot_daiss.envs import ENV_ID
 from lerobot_daiss.phases import Phase
 from lerobot_daiss.sim.config_simulation import SimulationConfig
@@ -94,17 +95,44 @@ def test_bad_inputs_raise(env):
         env.unwrapped.sim.scene.render("thermal", 96, 128)
 
 
-def test_blank_ultrasound_only_hides_the_image_from_the_policy():
+def _press_with_the_clinician(blank: bool, n_steps: int = 70) -> dict:
+    """The scripted clinician lowers the probe onto the phantom (contact by step ~45)."""
     env = gym.make(
         ENV_ID,
-        simulation=SimulationConfig(episode_s=5 / 15),
-        blank_ultrasound=True,
+        simulation=SimulationConfig(episode_s=n_steps / 15),
+        blank_ultrasound=blank,
         disable_env_checker=True,
     )
-    obs, _ = env.reset(seed=1)
-    assert obs["pixels"]["ultrasound"].max() == 0
-    assert env.unwrapped.sim.monitor is not None
+    sim = env.unwrapped.sim
+    obs, _ = env.reset(seed=4)
+    prior = env.unwrapped.last_observation.plan.target.copy()
+    expert = ScriptedClinician(4, sim.fr3_T_panda)
+    expert.reset(env.unwrapped.last_observation)
+    seen = {"max_pixel": 0, "phases": [], "targets": [], "max_force_n": 0.0, "contact": False}
+    for _ in range(n_steps):
+        obs, *_ = env.step(expert.act(env.unwrapped.last_observation))
+        last = env.unwrapped.last_observation
+        seen["max_pixel"] = max(seen["max_pixel"], int(obs["pixels"]["ultrasound"].max()))
+        seen["phases"].append(int(obs["agent_pos"][features.state_names().index("phase")]))
+        seen["targets"].append(last.plan.target.copy())
+        seen["max_force_n"] = max(seen["max_force_n"], sim.scene.probe_contact_force())
+        seen["contact"] |= bool(last.ultrasound.contact.in_contact)
     env.close()
+    seen["prior"] = prior
+    return seen
+
+
+def test_blank_ultrasound_blinds_the_policy_the_tracker_and_the_planner():
+    real = _press_with_the_clinician(blank=False)
+    assert real["max_pixel"] > 0 and real["contact"]
+    assert max(real["phases"]) >= Phase.ANATOMICAL_SCANNING
+    blank = _press_with_the_clinician(blank=True)
+    # The probe did press on the phantom, as hard as with the real image …
+    assert blank["max_force_n"] >= SimulationConfig().contact_force_n
+    # … but nothing downstream of the image saw it.
+    assert blank["max_pixel"] == 0 and not blank["contact"]
+    assert set(blank["phases"]) == {Phase.PROBE_POSITIONING}
+    np.testing.assert_array_equal(np.array(blank["targets"]), np.tile(blank["prior"], (70, 1)))
 
 
 def test_lerobot_env_config_maps_features_to_dataset_names():

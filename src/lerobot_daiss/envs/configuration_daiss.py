@@ -21,13 +21,18 @@ class DaissEnvConfig(EnvConfig):
     """``lerobot-eval --env.type=daiss``: the simulated procedure at 15 Hz.
 
     ``--env.sim.*`` sets the simulation (image sizes, ``episode_s``: 45 s by default).
+    Every step reports ``info["metrics"]`` (targeting error, phases, Phase II time, safety
+    counters, success, failure code; see `needle_insertion_env`), which `lerobot-eval`
+    stores per episode in ``eval_info.json`` and ``daiss-eval`` summarises.
     """
 
     task: str | None = TASK
     fps: int = 15
     sim: SimulationConfig = field(default_factory=SimulationConfig)
     blank_ultrasound: bool = False
-    """Zero the ultrasound image the policy sees (ablation)."""
+    """Blank the B-mode image at its source (ablation): the policy, the phase tracker and
+    the planner all see zeros, so the phase stays PROBE_POSITIONING and the plan at the
+    pre-operative prior."""
     features: dict[str, PolicyFeature] = field(default_factory=dict)
     features_map: dict[str, str] = field(default_factory=dict)
 

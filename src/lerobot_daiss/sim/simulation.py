@@ -10,6 +10,9 @@ One `DaissSimulation` is what both the gym env and the Robot's ``sim`` backend d
   for one policy period;
 * `observe()` renders the cameras and the ultrasound image, updates the phase tracker and
   the needle planner from those observations only, and returns images + state vector.
+  With `blank_ultrasound` set, the B-mode image is all zeros before anything reads it (the
+  image-ablation experiment): the monitor then sees no contact, so the phase stays
+  PROBE_POSITIONING and the plan stays at the pre-operative prior.
 
 Ground truth (needle tip vs. lesion) is used only for scoring, in `score()`.
 """
@@ -69,6 +72,9 @@ class DaissSimulation:
         self.time_s = 0.0
         self.collisions = 0
         """Policy steps of this episode that ended with the two arms in physical contact."""
+        self.blank_ultrasound = False
+        """Zero the B-mode image at its source: the policy, the phase tracker and the
+        planner all see a blank image (ablation)."""
 
     # -- episode ------------------------------------------------------------------------
 
@@ -178,7 +184,10 @@ class DaissSimulation:
         images = {
             name: self.scene.render(name, c.camera_height, c.camera_width) for name in CAMERA_NAMES
         }
-        b_mode = self.render_ultrasound()
+        if self.blank_ultrasound:
+            b_mode = np.zeros(self.ultrasound.geometry.shape, np.uint8)
+        else:
+            b_mode = self.render_ultrasound()
         images["ultrasound"] = np.repeat(b_mode[:, :, None], 3, axis=2)
         probe, needle = self.measured_tool_poses()
         state, phase, plan, us = self.monitor.update(
