@@ -1,7 +1,10 @@
 # lerobot-record --config_path=configs/record_sim.yaml --dataset.root=data/daiss_sim_demos
 # Sim demonstrations: the scripted clinician holds the two leader tools in front of an
 # emulated NDI tracker; the follower is the embedded MuJoCo system. Each episode is one
-# procedure on a new phantom (seed = robot.sim.seed + episode index). Offline: no hub push.
+# procedure on a new phantom (seed = robot.sim.seed + dataset episode index), started by
+# lerobot-record's "Recording episode N" announcement. Offline: no hub push.
+# Real time (40 s per episode); daiss-sim-demos records the same dataset faster, with these
+# settings as its defaults (README, "Devices").
 robot:
   type: daiss_follower
   backend: sim

@@ -41,8 +41,6 @@ def test_franka_config_errors_are_clear():
 def test_sim_config_errors_are_clear():
     with pytest.raises(ValueError, match="seed must be an integer"):
         SimFollowerConfig(seed=-1)
-    with pytest.raises(ValueError, match="new_episode_after_pause_s"):
-        SimFollowerConfig(new_episode_after_pause_s=-0.1)
 
 
 def test_the_monitor_settings_reach_the_franka_procedure_monitor():

@@ -21,9 +21,8 @@ from lerobot_daiss.teleoperators.daiss_leader import DaissLeader
 pytestmark = pytest.mark.timeout(300)
 
 
-def sim_config(tmp_path, seed=0, new_episode_after_pause_s=0.0):
-    sim = SimFollowerConfig(seed=seed, new_episode_after_pause_s=new_episode_after_pause_s)
-    return DaissFollowerConfig(calibration_dir=tmp_path, sim=sim)
+def sim_config(tmp_path, seed=0):
+    return DaissFollowerConfig(calibration_dir=tmp_path, sim=SimFollowerConfig(seed=seed))
 
 
 @pytest.fixture
@@ -112,23 +111,77 @@ def test_rollout_hold_keeps_the_targets_and_the_arms_settle_where_they_were_head
     np.testing.assert_allclose(probe_position(follower), start, atol=1e-3)
 
 
-def test_a_pause_in_commands_starts_the_next_episode(tmp_path):
-    robot = DaissFollower(sim_config(tmp_path, seed=7, new_episode_after_pause_s=0.05))
+def test_a_slow_frame_does_not_end_the_episode(tmp_path):
+    robot = DaissFollower(sim_config(tmp_path, seed=7))
     robot.connect(calibrate=False)
     first = robot.get_observation()
-    robot.send_action(measured_action(first))
-    assert follower_link.latest(robot.id).episode == 0
-    time.sleep(0.1)
-    second = robot.get_observation()
+    for _ in range(3):
+        robot.send_action(measured_action(robot.get_observation()))
+    time.sleep(0.6)  # longer than the 0.5 s pause that used to start the next seed
+    later = robot.get_observation()
     snapshot = follower_link.latest(robot.id)
-    assert snapshot.episode == 1 and robot.backend.seed == 8
-    assert second["plan.target.x"] != first["plan.target.x"]  # a new phantom, a new prior
+    assert (snapshot.episode, snapshot.episode_start, robot.backend.seed) == (0, 1, 7)
+    assert later["plan.target.x"] == first["plan.target.x"]  # the same phantom's prior
+    assert robot.backend.sim.time_s == pytest.approx(3 / 15)  # the 3 frames run, no reset
     robot.disconnect()
     assert follower_link.latest(robot.id) is None
     with pytest.raises(DeviceNotConnectedError):
         robot.get_observation()
     with pytest.raises(DeviceNotConnectedError):
         robot.hold()
+
+
+def announce(episode: int) -> None:
+    """What lerobot-record logs before recording dataset episode ``episode``."""
+    logging.info(f"Recording episode {episode}")
+
+
+def test_lerobot_announcements_start_the_episode_of_that_index(tmp_path, caplog):
+    caplog.set_level(logging.INFO)  # LeRobot's init_logging enables the root logger
+    filters = list(logging.getLogger().filters)
+    robot = DaissFollower(sim_config(tmp_path, seed=7))
+    robot.connect(calibrate=False)
+    first = robot.get_observation()
+    announce(0)  # the episode connect started, still fresh: nothing to do
+    robot.send_action(measured_action(robot.get_observation()))
+    assert follower_link.latest(robot.id).episode_start == 1
+    for _ in range(2):
+        robot.send_action(measured_action(robot.get_observation()))
+    announce(1)
+    second = robot.get_observation()
+    snapshot = follower_link.latest(robot.id)
+    assert (snapshot.episode, snapshot.episode_start, robot.backend.seed) == (1, 2, 8)
+    assert second["plan.target.x"] != first["plan.target.x"]  # a new phantom, a new prior
+    ended = [r.getMessage() for r in caplog.records if "ended after" in r.getMessage()]
+    assert len(ended) == 1 and ended[0].startswith("sim episode 0 (seed 7) ended after 3 frames")
+
+    announce(5)  # a resumed dataset holding 5 episodes
+    robot.get_observation()
+    assert (robot.backend.episode, robot.backend.seed) == (5, 12)
+    robot.send_action(measured_action(robot.get_observation()))
+    announce(5)  # re-recorded: the same seed from its start
+    robot.get_observation()
+    snapshot = follower_link.latest(robot.id)
+    assert (snapshot.episode, snapshot.episode_start, robot.backend.seed) == (5, 4, 12)
+    assert robot.backend.sim.time_s == 0.0
+    robot.disconnect()
+    assert logging.getLogger().filters == filters, "the follower stops listening"
+
+
+def test_the_sim_leader_starts_over_when_the_follower_restarts_its_episode(follower):
+    leader = DaissLeader(DaissLeaderConfig(sim=SimLeaderConfig(seed=3)))
+    leader.connect()
+    for _ in range(20):
+        follower.get_observation()
+        follower.send_action(leader.get_action())
+    assert leader.engaged and not leader.procedure_done
+    clinician = leader._source.clinician
+    follower.backend.start_episode(0)  # the current episode, after frames: a restart
+    follower.get_observation()
+    leader.get_action()
+    assert not leader.engaged, "the tools dock again"
+    assert leader._source.clinician is not clinician
+    leader.disconnect()
 
 
 def run_procedure(robot, leader):

@@ -47,9 +47,7 @@ def test_ndi_leader_docks_follows_holds_a_missing_tool_and_survives_silence(
         )
     )
     follower = DaissFollower(
-        DaissFollowerConfig(
-            calibration_dir=tmp_path, sim=SimFollowerConfig(seed=2, new_episode_after_pause_s=0)
-        )
+        DaissFollowerConfig(calibration_dir=tmp_path, sim=SimFollowerConfig(seed=2))
     )
     follower.connect(calibrate=False)
     leader = DaissLeader(ndi_config(str(fake.port), roms))

@@ -24,7 +24,7 @@ def follower(tmp_path, seed=4):
     robot = DaissFollower(
         DaissFollowerConfig(
             calibration_dir=tmp_path,
-            sim=SimFollowerConfig(seed=seed, new_episode_after_pause_s=0),
+            sim=SimFollowerConfig(seed=seed),
         )
     )
     robot.connect(calibrate=False)

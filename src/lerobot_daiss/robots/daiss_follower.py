@@ -138,6 +138,7 @@ class DaissFollower(Robot):
                 frame.episode,
                 frame.time_s,
                 frame.detail,
+                frame.episode_start,
             ),
         )
         observation = dict(zip(features.state_names(), frame.state.tolist(), strict=True))

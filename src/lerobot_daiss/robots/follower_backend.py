@@ -29,11 +29,15 @@ class FollowerFrame(NamedTuple):
     needle: Pose
     """Measured needle tool tip (Panda base)."""
     episode: int
-    """Episode counter (changes when a new phantom / procedure begins)."""
+    """Index of the current episode (sim: one procedure on seed ``robot.sim.seed + episode``;
+    always 0 on hardware)."""
     time_s: float
     """Simulated time (sim) or host ``time.monotonic()`` (hardware), s."""
     detail: Any = None
     """Backend-specific: the sim's full `Observation`."""
+    episode_start: int = 0
+    """Episode starts since connect, a restarted episode's too: changes whenever a new
+    procedure begins (always 0 on hardware)."""
 
 
 class FollowerBackend(ABC):

@@ -33,12 +33,15 @@ class FollowerSnapshot:
     needle_target: Pose
     """Target the needle arm is heading to or holding (Panda base)."""
     episode: int
-    """Episode counter: changes when the scene starts a new episode (sim: a new phantom)."""
+    """Index of the current episode (sim: its seed is ``robot.sim.seed + episode``)."""
     time_s: float
     """When it was observed (s): simulated time in sim, host ``time.monotonic()`` on
     hardware. A leader times its tracker samples on this clock."""
     observation: Any = None
     """Simulation only: the `lerobot_daiss.sim.simulation.Observation` of this frame."""
+    episode_start: int = 0
+    """Episode starts since connect: changes whenever a new procedure begins (sim: a new
+    phantom, or the current one restarted)."""
 
 
 _snapshots: dict[str, FollowerSnapshot] = {}

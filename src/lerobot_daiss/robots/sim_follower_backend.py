@@ -1,16 +1,34 @@
 """The follower on the embedded MuJoCo system (`DaissSimulation`).
 
 Each `send` runs one command period of the simulation (target queue, gate, IK, physics),
-so simulated time advances with LeRobot's loop, one frame per call. A new episode (the
-next seed: a new phantom, lesion and start pose) begins at connect and whenever the command
-stream pauses for ``new_episode_after_pause_s``, as ``lerobot-record`` does while it
-saves an episode.
+so simulated time advances with LeRobot's loop, one frame per call; the wall clock plays
+no part.
+
+Episodes. Episode *i* is one procedure on seed ``robot.sim.seed + i``: a new phantom,
+lesion and start pose (the leader's clinician takes ``teleop.sim.seed + i``). Episode 0
+starts at connect; episode *i* starts
+
+* at `start_episode` (``daiss-sim-demos``), or
+* at the first observation after LeRobot announces it: ``lerobot-record`` and
+  ``lerobot-rollout``'s episodic strategy log "Recording episode *i*", *i* the dataset's
+  index of the episode, before each recorded episode, and call nothing on this Robot in
+  between (`episode_announcements`). So dataset episode *i* is seed ``robot.sim.seed + i``,
+  also when a dataset is resumed.
+
+Nothing else ends an episode: a slow frame, the pause while LeRobot saves an episode, or a
+reset phase (``--dataset.reset_time_s``) continues the procedure on its seed, the arms
+heading to or holding the operator's last targets. A restart of the current episode after
+it ran frames (a re-recorded episode) starts its seed afresh. Without announcements
+(``lerobot-teleoperate``, ``lerobot-replay``, ``daiss_base`` rollouts) a session is one
+episode. When an episode ends (the next one starts, or the follower disconnects), the log
+gives its seed, its frames and how far the needle tip ended from the lesion centre (ground
+truth, never given to a policy).
 """
 
 from __future__ import annotations
 
 import logging
-import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -18,6 +36,7 @@ from lerobot_daiss import features
 from lerobot_daiss.control.calibration import BaseToBaseCalibration
 from lerobot_daiss.geometry import Pose
 from lerobot_daiss.robots.config_sim_follower_backend import SimFollowerConfig
+from lerobot_daiss.robots.episode_announcements import EpisodeAnnouncements
 from lerobot_daiss.robots.follower_backend import FollowerBackend, FollowerFrame
 from lerobot_daiss.robots.simulated_cadence import SlowLoopNotice
 from lerobot_daiss.sim.calibration_rig import calibrate_in_sim
@@ -31,14 +50,33 @@ HOLD_ACTION = np.full(len(features.action_names()), np.nan)
 last accepted targets, with the collision gate still running."""
 
 
+class EpisodeOutcome(NamedTuple):
+    """Where the current episode stands (simulator ground truth)."""
+
+    episode: int
+    seed: int
+    frames: int
+    """Command periods run (recorded frames, plus any unrecorded reset phase)."""
+    time_s: float
+    """Simulated time, s."""
+    tip_to_target_m: float
+    """Needle tip to lesion centre, m."""
+    tip_in_target: bool
+    """The needle tip is inside the lesion."""
+    collisions: int
+    """Policy steps that ended with the two arms in contact."""
+
+
 class SimFollowerBackend(FollowerBackend):
     def __init__(self, config: SimFollowerConfig):
         self.config = config
         self.sim: DaissSimulation | None = None
-        self.episode = -1
+        self.episode = 0
         self.seed = int(config.seed)
-        self._last_command_s: float | None = None
-        self._commands_this_episode = 0
+        self.episode_start = 0
+        """Episode starts since connect (a restarted episode's too)."""
+        self._frames = 0
+        self._announcements: EpisodeAnnouncements | None = None
         self._slow_loop_notice: SlowLoopNotice | None = None
 
     @property
@@ -51,51 +89,85 @@ class SimFollowerBackend(FollowerBackend):
 
     def connect(self) -> None:
         self.sim = DaissSimulation(self.config.simulation)
-        self.episode = -1
-        self._start_episode(int(self.config.seed))
+        self.episode_start = 0
+        self._begin(0)
+        self._announcements = EpisodeAnnouncements().install()
         self._slow_loop_notice = SlowLoopNotice().install()
 
     def disconnect(self) -> None:
         self._report_episode()
+        self._announcements.remove()
         self._slow_loop_notice.remove()
         self.sim = None
 
-    def _report_episode(self) -> None:
-        """Log how the episode ended (ground truth, for the user: the policy never sees it)."""
-        if self._commands_this_episode == 0:
+    def start_episode(self, episode: int) -> None:
+        """Start episode ``episode`` on seed ``config.seed + episode``; nothing to do if it
+        is the current one and has run no frame yet."""
+        if episode < 0:
+            raise ValueError(f"episode must be ≥ 0, got {episode}")
+        if episode == self.episode and self._frames == 0:
             return
+        self._report_episode()
+        self._begin(episode)
+
+    def _begin(self, episode: int) -> None:
+        self.episode = episode
+        self.seed = (int(self.config.seed) + episode) % (MAX_SEED + 1)
+        self._restart()
+        logger.info("sim episode %d: seed %d", self.episode, self.seed)
+
+    def _restart(self) -> None:
+        """The current episode from its start: its seed's scene, no frame run, a new start
+        for the leader to notice."""
+        self.episode_start += 1
+        self.sim.reset(self.seed)
+        self._frames = 0
+
+    def outcome(self) -> EpisodeOutcome:
+        """The current episode so far."""
         sim = self.sim
-        logger.info(
-            "sim episode %d (seed %d) ended after %.1f s: needle tip %.2f mm from the lesion "
-            "centre, %s the lesion; %d arm collisions",
+        return EpisodeOutcome(
             self.episode,
             self.seed,
+            self._frames,
             sim.time_s,
-            1e3 * sim.tip_to_target(),
-            "inside" if sim.tip_in_target() else "outside",
+            sim.tip_to_target(),
+            sim.tip_in_target(),
             sim.collisions,
         )
 
-    def _start_episode(self, seed: int) -> None:
-        self._report_episode()
-        self.seed = seed % (MAX_SEED + 1)
-        self.episode += 1
-        self.sim.reset(self.seed)
-        self._commands_this_episode = 0
-        logger.info("sim episode %d: seed %d", self.episode, self.seed)
+    def _report_episode(self) -> None:
+        """Log how the episode ended (ground truth, for the user: the policy never sees it)."""
+        if self._frames == 0:
+            return
+        o = self.outcome()
+        logger.info(
+            "sim episode %d (seed %d) ended after %d frames (%.1f s simulated): needle tip "
+            "%.2f mm from the lesion centre, %s the lesion; %d arm collisions",
+            o.episode,
+            o.seed,
+            o.frames,
+            o.time_s,
+            1e3 * o.tip_to_target_m,
+            "inside" if o.tip_in_target else "outside",
+            o.collisions,
+        )
 
     def observe(self) -> FollowerFrame:
-        pause = self.config.new_episode_after_pause_s
-        if (
-            pause > 0
-            and self._commands_this_episode > 0
-            and time.monotonic() - self._last_command_s >= pause
-        ):
-            self._start_episode(self.seed + 1)
+        announced = self._announcements.take()
+        if announced is not None:
+            self.start_episode(announced)
         obs = self.sim.observe()
         probe, needle = self.sim.measured_tool_poses()
         return FollowerFrame(
-            obs.images, obs.state, probe, needle, self.episode, self.sim.time_s, obs
+            obs.images,
+            obs.state,
+            probe,
+            needle,
+            self.episode,
+            self.sim.time_s,
+            obs,
+            self.episode_start,
         )
 
     def send(self, probe: Pose, needle: Pose) -> tuple[Pose, Pose]:
@@ -112,8 +184,7 @@ class SimFollowerBackend(FollowerBackend):
     def _run_period(self, action: np.ndarray) -> bool:
         """Run one command period towards ``action``; False if the simulation rejected it."""
         accepted = self.sim.apply_action(action)
-        self._last_command_s = time.monotonic()
-        self._commands_this_episode += 1
+        self._frames += 1
         return accepted
 
     def targets(self) -> tuple[Pose, Pose]:
@@ -127,5 +198,7 @@ class SimFollowerBackend(FollowerBackend):
         return calibrate_in_sim(self.sim.scene)
 
     def use_calibration(self, calibration: BaseToBaseCalibration) -> None:
+        """Restart the current episode, gated and observed with this calibration."""
         self.sim.use_calibration(calibration.fr3_T_panda)
-        self.sim.reset(self.seed)
+        self._report_episode()
+        self._restart()

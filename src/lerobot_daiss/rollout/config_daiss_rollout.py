@@ -50,7 +50,8 @@ class DaissEpisodicStrategyConfig(EpisodicStrategyConfig):
 
     Between episodes the arms hold where they are (``reset_to_initial_position`` is off:
     LeRobot's return move is in joint space, which the Cartesian follower does not take).
-    In simulation the pause of the reset phase starts the next procedure on a new seed.
+    In simulation the strategy's "Recording episode *i*" line starts procedure *i* on seed
+    ``robot.sim.seed + i`` (`lerobot_daiss.robots.sim_follower_backend`, "Episodes").
     """
 
     supports_interactive: ClassVar[bool] = False

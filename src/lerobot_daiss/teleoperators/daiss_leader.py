@@ -8,7 +8,8 @@ unhealthy or silent tracker, hold that arm on its last target.
 
 The zero-reference comes from the follower: the leader reads the connected
 `DaissFollower` of the same process (`follower_link`), which LeRobot's loops observe
-before they ask the leader for an action.
+before they ask the leader for an action. When the follower starts a new episode the
+leader starts over: both tools dock again (and in sim, a new clinician takes the tools).
 """
 
 from __future__ import annotations
@@ -53,7 +54,8 @@ class DaissLeader(Teleoperator):
         }
         self._source = None
         self._log: TrackerLogWriter | None = None
-        self._episode: int | None = None
+        self._episode_start: int | None = None
+        """The follower's episode start this leader has set up for (`FollowerSnapshot`)."""
         self._healthy = True
         self.last_reading: TrackerReading | None = None
 
@@ -105,7 +107,7 @@ class DaissLeader(Teleoperator):
         if c.log_path:
             self._log = TrackerLogWriter(c.log_path)
         self._source = source
-        self._episode = None
+        self._episode_start = None
         logger.info("%s connected (backend %s)", self, c.backend)
 
     @check_if_not_connected
@@ -116,8 +118,8 @@ class DaissLeader(Teleoperator):
                 "daiss_leader needs a connected daiss_follower in the same process (its pose is "
                 "the mapping's zero-reference); observe the follower before asking for actions"
             )
-        if snapshot.episode != self._episode:
-            self._episode = snapshot.episode
+        if snapshot.episode_start != self._episode_start:
+            self._episode_start = snapshot.episode_start
             for arm in self.arms.values():
                 arm.reset()
             if self.config.backend == "sim":
@@ -148,6 +150,14 @@ class DaissLeader(Teleoperator):
         if self.config.backend == "replay":
             return self._source.latest(now_s), now_s
         return self._source.latest(), now_s
+
+    @property
+    @check_if_not_connected
+    def procedure_done(self) -> bool:
+        """``backend=sim``: the scripted clinician has finished this episode's procedure
+        (needle placed, final hold over). Always False with a person (``ndi``) or a log
+        (``replay``) holding the tools: only they know."""
+        return self.config.backend == "sim" and self._source.done
 
     @property
     def engaged(self) -> bool:

@@ -53,6 +53,11 @@ class SimulatedOperator:
         self._intent["needle"].engage(DOCK_POSES["needle"], snapshot.needle_target)
         self.tracker.reset(self.config.sim.tracker.seed + snapshot.episode)
 
+    @property
+    def done(self) -> bool:
+        """The clinician has finished this episode's procedure (`ScriptedClinician.done`)."""
+        return self.clinician is not None and self.clinician.done
+
     def read(self, snapshot: FollowerSnapshot, engaged: bool) -> TrackerReading:
         """The tracker's reading at the snapshot's (simulated) time; the clinician acts on
         the snapshot's observation only once the leader has engaged both arms."""

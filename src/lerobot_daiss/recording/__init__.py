@@ -1,0 +1,2 @@
+"""Recording datasets with the DAISS devices outside LeRobot's real-time loops
+(``daiss-sim-demos``)."""
