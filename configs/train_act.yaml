@@ -12,10 +12,10 @@ policy:
   pretrained_backbone_weights: null
 output_dir: outputs/train/act
 steps: 20000
-batch_size: 16
-num_workers: 2
-log_freq: 100
-save_freq: 5000
+batch_size: 8
+num_workers: 1
+log_freq: 50
+save_freq: 500
 seed: 1000
 # Trackio (LeRobot's run tracker) is off; --trackio.enable=true keeps runs in the local
 # database (`trackio show`): push_to_hub is false, nothing leaves the machine.

@@ -49,7 +49,7 @@ def shuffled_root(tmp_path_factory):
 class Built:
     """A policy made by LeRobot's factories on a dataset, with its processors."""
 
-    def __init__(self, root, **overrides):
+    def __init__(self, root, repo_id: str = DEFAULT_REPO_ID, **overrides):
         from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
         from lerobot.datasets.factory import resolve_delta_timestamps
         from lerobot.policies import make_policy, make_pre_post_processors
@@ -58,9 +58,9 @@ class Built:
 
         torch.manual_seed(0)
         self.config = PhaseACTConfig(device="cpu", **overrides)
-        self.meta = LeRobotDatasetMetadata(DEFAULT_REPO_ID, root=root)
+        self.meta = LeRobotDatasetMetadata(repo_id, root=root)
         self.dataset = LeRobotDataset(
-            DEFAULT_REPO_ID,
+            repo_id,
             root=root,
             delta_timestamps=resolve_delta_timestamps(self.config, self.meta),
         )
@@ -80,5 +80,5 @@ class Built:
 
 @pytest.fixture
 def build():
-    """``build(root, **config_overrides) -> Built``."""
+    """``build(root, repo_id=..., **config_overrides) -> Built``."""
     return Built

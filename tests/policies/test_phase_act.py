@@ -191,7 +191,8 @@ def test_phase_embedding_changes_the_output(build, dataset_root):
 
 
 def test_shuffled_feature_names(build, shuffled_root):
-    built = build(shuffled_root, **DETERMINISTIC)
+    # LeRobot's relative-action step is positional: a shuffled layout trains absolute actions.
+    built = build(shuffled_root, **DETERMINISTIC, use_relative_actions=False)
     policy, names = built.policy, built.meta.features
     assert built.config.action_names == names[ACTION]["names"]
     assert built.config.state_names == names[OBS_STATE]["names"]
@@ -221,6 +222,11 @@ def test_shuffled_feature_names(build, shuffled_root):
     assert torch.isfinite(loss)
 
 
+def test_relative_actions_refuse_a_state_that_does_not_start_with_the_actions(build, shuffled_root):
+    with pytest.raises(ValueError, match="begin with the action names"):
+        build(shuffled_root, **DETERMINISTIC)
+
+
 def test_phase_loss_weights_validation():
     for bad in ([1.0, 2.0, 1.0], [1.0] * 5, [1.0, -1.0, 1.0, 1.0], [0.0] * 4):
         with pytest.raises(ValueError, match="phase_loss_weights"):
@@ -233,8 +239,11 @@ def test_phase_loss_weights_validation():
     assert cfg.phase_loss_weights == [1.0, 2.0, 1.0, 2.0]
 
 
+CAMERAS = [image_feature_key(c) for c in ("probe_wrist", "needle_wrist", "overhead")]
+
+
 def test_nan_in_batch_is_reported(build, dataset_root):
-    built = build(dataset_root, **TEST)
+    built = build(dataset_root, **TEST, external_cameras=CAMERAS)
     policy = built.policy
     batch = built.batch(INDICES[:4])
     for key in (image_feature_key("ultrasound"), image_feature_key("overhead"), OBS_STATE, ACTION):
@@ -283,10 +292,11 @@ def test_batch_that_skipped_the_preprocessor_is_an_error():
 def test_mask_loss_needs_per_frame_phases(build, dataset_root):
     built = build(dataset_root, **TEST)
     batch = built.batch(INDICES[:3])
-    policy = PhaseACTPolicy(built.config)  # no dataset_meta: no lookup
-    with pytest.raises(RuntimeError, match="set_phase_lookup"):
+    policy = PhaseACTPolicy(built.config)  # no dataset_meta: no tables
+    with pytest.raises(RuntimeError, match="set_frame_tables"):
         policy.forward(batch)
-    policy.set_phase_lookup(torch.zeros(1000, dtype=torch.long))  # a wrong lookup
+    tables = built.policy._tables
+    policy.set_frame_tables(tables._replace(phase=torch.zeros(1000, dtype=torch.long)))
     late = built.batch([20])
     assert late[OBS_PHASE].item() != 0
     with pytest.raises(ValueError, match="another dataset"):
@@ -327,11 +337,38 @@ def test_select_action_queue_replans_on_phase_change(build, dataset_root):
     assert len(policy._action_queue) == TEST["n_action_steps"] - 1
 
 
-def test_temporal_ensembling(build, dataset_root):
-    built = build(dataset_root, chunk_size=8, n_action_steps=1, temporal_ensemble_coeff=0.01)
-    obs = built.observation(2)
-    actions = [built.policy.select_action(obs) for _ in range(3)]
-    assert all(a.shape == (1, 14) for a in actions)
+def test_temporal_ensembling_averages_overlapping_chunks(build, dataset_root, monkeypatch):
+    coeff = 0.3
+    built = build(
+        dataset_root,
+        chunk_size=8,
+        n_action_steps=1,
+        temporal_ensemble_coeff=coeff,
+        use_relative_actions=False,
+    )
+    policy, obs = built.policy, built.observation(2)
+    # Chunk number j (0, 1, 2, ...) predicts the value 10·j + s at its step s.
+    calls = []
+
+    def chunk(batch, **kwargs):
+        calls.append(len(calls))
+        return (10.0 * calls[-1] + torch.arange(8.0))[None, :, None].expand(1, 8, 14)
+
+    monkeypatch.setattr(policy, "predict_action_chunk", chunk)
+    policy.reset()
+    actions = [policy.select_action(obs)[0, 0].item() for _ in range(3)]
+    # At call t, chunk j (made at call j) offers its step t - j; ACT weighs the oldest
+    # prediction by exp(0), the next by exp(-coeff), ...
+    for t, got in enumerate(actions):
+        values = torch.tensor([10.0 * j + (t - j) for j in range(t + 1)])
+        weights = torch.exp(-coeff * torch.arange(t + 1.0))
+        assert got == pytest.approx(float((weights * values).sum() / weights.sum()), rel=1e-6)
+    assert actions[2] != pytest.approx(20.0)  # not just the newest chunk
+
+
+def test_temporal_ensembling_refuses_relative_actions():
+    with pytest.raises(ValueError, match="use_relative_actions=false"):
+        PhaseACTConfig(device="cpu", n_action_steps=1, temporal_ensemble_coeff=0.01)
 
 
 def test_phase_head_reports_disagreement(build, dataset_root, caplog):
@@ -360,7 +397,9 @@ def test_backbone_only_from_a_local_file(build, dataset_root, tmp_path, monkeypa
     reference = ImageEncoder(PhaseACTConfig(device="cpu"), 3, stem_kernel=3)
     path = tmp_path / "camera_backbone.pt"
     torch.save(reference.body.state_dict(), path)
-    built = build(dataset_root, **TEST, pretrained_backbone_path=str(path))
+    built = build(
+        dataset_root, **TEST, pretrained_backbone_path=str(path), external_cameras=CAMERAS
+    )
     for a, b in zip(
         reference.body.parameters(), built.policy.model.camera_encoder.parameters(), strict=True
     ):
@@ -374,7 +413,13 @@ def test_backbone_only_from_a_local_file(build, dataset_root, tmp_path, monkeypa
     PhaseACTPolicy.from_pretrained(tmp_path / "ckpt")
     # A torchvision ResNet trunk: random init with trainable BatchNorm, or a local
     # torchvision-format file (its fc weights are ignored) with frozen BatchNorm.
-    small = {**TEST, "vision_backbone": "resnet18", "dim_model": 64, "n_heads": 4}
+    small = {
+        **TEST,
+        "vision_backbone": "resnet18",
+        "dim_model": 64,
+        "n_heads": 4,
+        "external_cameras": CAMERAS,
+    }
     scratch = build(dataset_root, **small).policy.model.camera_encoder
     assert isinstance(scratch.body.bn1, torch.nn.BatchNorm2d) and scratch.out_channels == 512
     resnet = torchvision.models.resnet18(weights=None)

@@ -6,7 +6,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-from lerobot.configs import NormalizationMode, PreTrainedConfig
+from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
@@ -35,9 +35,19 @@ class PhaseACTConfig(PreTrainedConfig):
 
     Inputs: ``observation.state`` (its ``phase`` entry is the live phase id, its ``plan.*``
     entries the plan, the rest the proprioception), the ultrasound image (``ultrasound_key``,
-    one channel of it) and any further cameras, which share one image encoder.
+    one channel of it), the tool-tip motion over the last ``history_offsets`` frames and the
+    external cameras named in ``external_cameras`` (none by default), which share one image
+    encoder. Image features of the dataset that are not named are dropped from the inputs.
     Output: ``action``; the probe head predicts the ``probe.*`` dims and the needle head the
     ``needle.*`` dims, wherever those names sit in ``action_names``.
+
+    With ``use_relative_actions`` (default) the chunk's tool positions are predicted relative
+    to the measured tool-tip positions of the chunk's first frame, by LeRobot's own
+    ``RelativeActionsProcessorStep`` / ``AbsoluteActionsProcessorStep`` pair in the pre- and
+    post-processor: the Robot and the env still receive absolute targets. Orientations
+    (``relative_exclude_joints``) stay absolute. The relative actions have their own
+    normalisation statistics (``relative_action_stats``), computed from the training dataset
+    when the policy is built and saved with the config.
 
     Feature names default to the DAISS contract (``lerobot_daiss.features``) and are replaced
     by the dataset's own names when LeRobot's ``make_policy`` calls
@@ -73,17 +83,35 @@ class PhaseACTConfig(PreTrainedConfig):
     state_names: list[str] = field(default_factory=state_names)
     ultrasound_key: str = image_feature_key("ultrasound")
     ultrasound_channel: int = 0
+    ultrasound_downsample: int = 2
+    """Average-pool the ultrasound image by this factor before its encoder: 128 × 128 px
+    (40 × 60 mm) become 64 × 64 px of 0.63 × 0.94 mm."""
+    external_cameras: list[str] = field(default_factory=list)
+    """Image feature keys of the external cameras to use, e.g.
+    ``["observation.images.overhead"]``; empty: ultrasound, state and plan only."""
+    history_offsets: list[int] = field(default_factory=lambda: [5, 15])
+    """Frames back at which the tool-tip motion is taken (current minus past position, per
+    frame); empty: no motion history."""
+
+    # Action representation.
+    use_relative_actions: bool = True
+    relative_exclude_joints: list[str] = field(default_factory=lambda: ["qw", "qx", "qy", "qz"])
+    """Action names containing any of these stay absolute (LeRobot's matching rule)."""
+    relative_action_stats: dict[str, list[float]] | None = None
+    """``mean``/``std``/``min``/``max`` of the relative actions (set from the dataset)."""
 
     # Encoders.
     vision_backbone: str = "small_cnn"
-    cnn_channels: list[int] = field(default_factory=lambda: [32, 64, 96, 128])
+    cnn_channels: list[int] = field(default_factory=lambda: [32, 64, 128])
+    """Channels of the small CNN's stride-2 stages: three stages make an 8 × 8 token grid of a
+    64 × 64 px image (one token per 5 × 7.5 mm of the ultrasound image)."""
     pretrained_backbone_path: str | None = None
     pretrained_ultrasound_backbone_path: str | None = None
 
     # Transformer.
     dim_model: int = 128
     n_heads: int = 4
-    dim_feedforward: int = 512
+    dim_feedforward: int = 256
     feedforward_activation: str = "relu"
     n_encoder_layers: int = 2
     n_decoder_layers: int = 1
@@ -105,9 +133,9 @@ class PhaseACTConfig(PreTrainedConfig):
     temporal_ensemble_coeff: float | None = None
 
     # Training preset.
-    optimizer_lr: float = 1e-4
+    optimizer_lr: float = 3e-4
     optimizer_weight_decay: float = 1e-4
-    optimizer_lr_backbone: float = 1e-4
+    optimizer_lr_backbone: float = 3e-4
 
     def __post_init__(self):
         super().__post_init__()
@@ -134,6 +162,10 @@ class PhaseACTConfig(PreTrainedConfig):
             raise ValueError(
                 f"dim_model ({self.dim_model}) must be divisible by 4 and n_heads ({self.n_heads})"
             )
+        if int(self.ultrasound_downsample) < 1:
+            raise ValueError(
+                f"ultrasound_downsample must be >= 1, got {self.ultrasound_downsample}"
+            )
         if self.n_action_steps > self.chunk_size:
             raise ValueError(
                 f"n_action_steps ({self.n_action_steps}) exceeds chunk_size ({self.chunk_size})"
@@ -142,6 +174,13 @@ class PhaseACTConfig(PreTrainedConfig):
             raise ValueError(
                 "temporal ensembling queries the policy every step: set n_action_steps=1"
             )
+        if self.temporal_ensemble_coeff is not None and self.use_relative_actions:
+            raise ValueError(
+                "temporal ensembling averages chunks anchored at different states, which relative "
+                "actions cannot be: set use_relative_actions=false to ensemble"
+            )
+        if any(int(k) < 1 for k in self.history_offsets):
+            raise ValueError(f"history_offsets must be >= 1 frame, got {self.history_offsets}")
         if self.n_obs_steps != 1:
             raise ValueError(
                 f"PhaseACT uses the current observation only; got n_obs_steps={self.n_obs_steps}"
@@ -192,14 +231,50 @@ class PhaseACTConfig(PreTrainedConfig):
                 f"PhaseACT needs the ultrasound image {self.ultrasound_key!r}; image features are "
                 f"{list(self.image_features)}"
             )
+        unknown = [k for k in self.external_cameras if k not in self.image_features]
+        if unknown or self.ultrasound_key in self.external_cameras:
+            raise ValueError(
+                f"external_cameras {self.external_cameras} must name image features other than "
+                f"the ultrasound; available: {[k for k in self.image_features]}"
+            )
+        # The images not used are no input: their frames are neither normalised nor checked.
+        self.input_features = {
+            k: f
+            for k, f in self.input_features.items()
+            if f.type is not FeatureType.VISUAL or k in (self.ultrasound_key, *self.camera_keys)
+        }
         shapes = {tuple(self.image_features[k].shape) for k in self.camera_keys}
         if len(shapes) > 1:
             raise ValueError(f"the cameras sharing one encoder must share a shape, got {shapes}")
+        if self.use_relative_actions:
+            self._validate_relative_layout()
+
+    def _validate_relative_layout(self) -> None:
+        """LeRobot's relative step subtracts ``state[i]`` from ``action[i]``: the state must
+        begin with the action's names, in the action's order."""
+        head = self.state_names[: len(self.action_names)]
+        if head != self.action_names:
+            raise ValueError(
+                "use_relative_actions needs observation.state to begin with the action names in "
+                f"action order (the measured tool poses); state begins {head}, action is "
+                f"{self.action_names}. Record with the DAISS feature contract or set "
+                "use_relative_actions=false"
+            )
 
     @property
     def camera_keys(self) -> list[str]:
-        """The external cameras (every image feature but the ultrasound), sharing one encoder."""
-        return [k for k in self.image_features if k != self.ultrasound_key]
+        """The external cameras used (``external_cameras``), sharing one encoder."""
+        return list(self.external_cameras)
+
+    @property
+    def action_feature_names(self) -> list[str]:
+        """The action names under the attribute LeRobot's relative-action wiring reads and
+        ``make_policy`` writes."""
+        return self.action_names
+
+    @action_feature_names.setter
+    def action_feature_names(self, names: list[str]) -> None:
+        self.action_names = list(names)
 
     def get_optimizer_preset(self) -> AdamWConfig:
         return AdamWConfig(lr=self.optimizer_lr, weight_decay=self.optimizer_weight_decay)

@@ -9,15 +9,16 @@ An action-chunking transformer (ACT, https://huggingface.co/papers/2304.13705) w
   ``phase_loss_weights[phase of that step's frame]``, padded steps by 0;
 * *dual decoupled heads*: the probe head predicts the ``probe.*`` action dims, the needle head
   the ``needle.*`` dims;
+* a motion-history token: each tool tip's displacement over the last ``history_offsets``
+  frames (mm per frame), which tells a sweep going out from one coming back;
 * optionally a phase head that predicts the phase from the observation alone and reports
   when it disagrees with the tracker's phase.
 
-Per-step phases. LeRobot's batch carries the observation of the chunk's first frame only,
-so the phase of step ``k`` is looked up by frame: the policy reads the ``phase`` column of
-the training dataset once (``phase_lookup_from_dataset``; ``make_policy`` passes the dataset
-metadata) and indexes it with ``batch["index"] + k``. Requesting future ``observation.state``
-frames through ``observation_delta_indices`` instead would make LeRobot decode the same number
-of future frames of every camera, which is many times the cost of a training step.
+Other frames. LeRobot's batch carries the observation of the chunk's first frame only, so
+the phase of step ``k`` and the tool positions ``k`` frames back are looked up by frame
+index in tables the policy reads once from the training dataset (`frame_tables`;
+``make_policy`` passes the dataset metadata). At inference the policy keeps the past tool
+positions itself (reset with the episode).
 """
 
 from __future__ import annotations
@@ -25,9 +26,7 @@ from __future__ import annotations
 import contextvars
 import logging
 from collections import deque
-from pathlib import Path
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 import torchvision
@@ -42,43 +41,16 @@ from lerobot_daiss.features import PHASE_NAME
 from lerobot_daiss.phases import N_PHASES, Phase
 
 from .configuration_phase_act import NEEDLE_PREFIX, PLAN_PREFIX, PROBE_PREFIX, PhaseACTConfig
-from .processor_phase_act import OBS_PHASE
+from .frame_tables import FrameTables, frame_tables_from_dataset, relative_action_stats
+from .processor_phase_act import OBS_PHASE, OBS_RAW_POSITIONS, TOOL_POSITION_NAMES
 
 logger = logging.getLogger(__name__)
 
 ACTION_IS_PAD = "action_is_pad"
+PLAN_FROM_PROBE_SCALE = 100.0
+"""Per metre: the plan-from-probe offsets enter the plan token in units of 10 mm."""
 _LOADING_CHECKPOINT = contextvars.ContextVar("phase_act_loading_checkpoint", default=False)
 """Set while `from_pretrained` builds the policy: the checkpoint supersedes backbone files."""
-
-
-def phase_lookup_from_dataset(dataset_meta, state_names: list[str]) -> Tensor:
-    """Phase id of every frame of a local LeRobot dataset, indexed by the global frame ``index``.
-
-    Reads only the ``index`` and ``observation.state`` columns of the dataset's parquet files;
-    the phase is the state entry named ``phase``.
-    """
-    import pyarrow.compute as pc
-    import pyarrow.parquet as pq
-
-    column = state_names.index(PHASE_NAME)
-    root = Path(dataset_meta.root)
-    paths = sorted(
-        {root / dataset_meta.get_data_file_path(ep) for ep in range(dataset_meta.total_episodes)}
-    )
-    missing = [str(p) for p in paths if not p.is_file()]
-    if missing:
-        raise FileNotFoundError(f"PhaseACT reads per-frame phases from local data files: {missing}")
-    tables = [pq.read_table(p, columns=["index", OBS_STATE]) for p in paths]
-    index = np.concatenate([t["index"].to_numpy() for t in tables])
-    phase = np.concatenate(
-        [pc.list_element(t[OBS_STATE], column).to_numpy(zero_copy_only=False) for t in tables]
-    )
-    phase = np.rint(phase)
-    if not np.all((phase >= 0) & (phase < N_PHASES)):
-        raise ValueError(f"dataset '{PHASE_NAME}' values outside 0..{N_PHASES - 1}")
-    lookup = torch.full((int(index.max()) + 1,), -1, dtype=torch.long)
-    lookup[torch.from_numpy(index)] = torch.from_numpy(phase.astype(np.int64))
-    return lookup
 
 
 def sinusoidal_2d(height: int, width: int, dim: int, device: torch.device) -> Tensor:
@@ -178,7 +150,8 @@ def _encoder(config: PhaseACTConfig, n_layers: int) -> nn.TransformerEncoder:
 class PhaseACT(nn.Module):
     """The network; `PhaseACTPolicy` wraps it with losses, queues and checks.
 
-    Encoder tokens: [latent, proprioception, plan, camera feature cells…, ultrasound cells…];
+    Encoder tokens: [latent, proprioception, plan, (motion history), camera feature cells…,
+    ultrasound cells…];
     decoder queries: phase embedding + learned step position, one per chunk step.
     """
 
@@ -218,9 +191,12 @@ class PhaseACT(nn.Module):
         self.source_embed = nn.Embedding(len(self.camera_keys) + 1, dim)
 
         self.proprio_encoder = _mlp(len(proprio), dim, dim)
-        self.plan_encoder = _mlp(len(plan), dim, dim)
+        # The plan token sees the plan and the plan's entry and target from the probe tip.
+        self.plan_encoder = _mlp(len(plan) + 6, dim, dim)
         self.latent_proj = nn.Linear(config.latent_dim, dim)
-        self.token_embed = nn.Embedding(3, dim)
+        n_history = len(config.history_offsets) * len(TOOL_POSITION_NAMES)
+        self.history_encoder = _mlp(n_history, dim, dim) if n_history else None
+        self.token_embed = nn.Embedding(3 + bool(n_history), dim)
         self.encoder = _encoder(config, config.n_encoder_layers)
 
         self.phase_embed = nn.Embedding(N_PHASES, dim)
@@ -279,8 +255,15 @@ class PhaseACT(nn.Module):
         )
         return cells.transpose(0, 1).reshape(batch, -1, dim)
 
-    def forward(self, batch: dict[str, Tensor], phase: Tensor) -> dict[str, Tensor | None]:
-        """Predict a chunk. ``batch`` is normalized; ``phase`` holds the live phase ids (B,)."""
+    def forward(
+        self, batch: dict[str, Tensor], phase: Tensor, history: Tensor | None = None
+    ) -> dict[str, Tensor | None]:
+        """Predict a chunk. ``batch`` is normalized, with the raw positions of the
+        pre-processor's `RawPositionsStep`; ``phase`` holds the live phase ids (B,);
+        ``history`` the tool-tip motion (B, offsets·6), mm per frame."""
+        raw = batch[OBS_RAW_POSITIONS]
+        # Entry and target minus the probe tip (FR3 base), in units of 10 mm.
+        plan_from_probe = (raw[:, 6:] - raw[:, :3].repeat(1, 2)) * PLAN_FROM_PROBE_SCALE
         state = batch[OBS_STATE]
         bsz = state.shape[0]
         proprio = state.index_select(-1, self.proprio_idx)
@@ -290,14 +273,16 @@ class PhaseACT(nn.Module):
             latent = state.new_zeros(bsz, self.config.latent_dim)
             mu = log_sigma_x2 = None
 
-        tokens = torch.stack(
-            [
-                self.latent_proj(latent),
-                self.proprio_encoder(proprio),
-                self.plan_encoder(state.index_select(-1, self.plan_idx)),
-            ],
-            dim=1,
-        )
+        vectors = [
+            self.latent_proj(latent),
+            self.proprio_encoder(proprio),
+            self.plan_encoder(
+                torch.cat([state.index_select(-1, self.plan_idx), plan_from_probe], dim=-1)
+            ),
+        ]
+        if self.history_encoder is not None:
+            vectors.append(self.history_encoder(history))
+        tokens = torch.stack(vectors, dim=1)
         tokens = [tokens + self.token_embed.weight]
         n_cams = len(self.camera_keys)
         if n_cams:
@@ -308,6 +293,8 @@ class PhaseACT(nn.Module):
             )
         ch = self.config.ultrasound_channel
         ultrasound = batch[self.config.ultrasound_key][:, ch : ch + 1]
+        if self.config.ultrasound_downsample > 1:
+            ultrasound = F.avg_pool2d(ultrasound, self.config.ultrasound_downsample)
         sources = torch.full((1,), n_cams, device=state.device)
         tokens.append(
             self._image_tokens(
@@ -347,9 +334,13 @@ class PhaseACTPolicy(PreTrainedPolicy):
         self.model = PhaseACT(config)
         weights = torch.tensor(config.phase_loss_weights, dtype=torch.float32)
         self.register_buffer("phase_loss_weights", weights, persistent=False)
-        self._phase_by_index: Tensor | None = None
+        self._tables: FrameTables | None = None
         if dataset_meta is not None:
-            self.set_phase_lookup(phase_lookup_from_dataset(dataset_meta, config.state_names))
+            self.set_frame_tables(frame_tables_from_dataset(dataset_meta, config.state_names))
+            if config.use_relative_actions and config.relative_action_stats is None:
+                config.relative_action_stats = relative_action_stats(
+                    dataset_meta, config.chunk_size, config.relative_exclude_joints
+                )
         self._input_keys = [OBS_STATE, *config.image_features]
         if config.temporal_ensemble_coeff is not None:
             self.temporal_ensembler = ACTTemporalEnsembler(
@@ -367,9 +358,9 @@ class PhaseACTPolicy(PreTrainedPolicy):
         finally:
             _LOADING_CHECKPOINT.reset(token)
 
-    def set_phase_lookup(self, phase_by_index: Tensor) -> None:
-        """Set the phase id of every dataset frame, indexed by the frame's global ``index``."""
-        self._phase_by_index = phase_by_index.to("cpu", torch.long)
+    def set_frame_tables(self, tables: FrameTables) -> None:
+        """Set the per-frame tables of the training dataset (`frame_tables`)."""
+        self._tables = FrameTables(*(t.to("cpu") for t in tables))
 
     def get_optim_params(self) -> list[dict]:
         backbone = ("model.camera_encoder.", "model.ultrasound_encoder.")
@@ -387,9 +378,66 @@ class PhaseACTPolicy(PreTrainedPolicy):
         if self.config.temporal_ensemble_coeff is not None:
             self.temporal_ensembler.reset()
         self._action_queue = deque(maxlen=self.config.n_action_steps)
+        offsets = self.config.history_offsets
+        self._past_positions: deque[Tensor] = deque(maxlen=max(offsets, default=0) + 1)
         self._queue_phase: Tensor | None = None
         self.predicted_phase: Tensor | None = None
         self.phase_disagreement: Tensor | None = None
+
+    def _motion(self, current: Tensor, past: list[Tensor]) -> Tensor:
+        """Tool-tip displacement ``current − past[i]`` over ``history_offsets[i]`` frames, in
+        mm per frame, concatenated ``(B, offsets·6)``."""
+        offsets = self.config.history_offsets
+        steps = [(current - p) * (1000.0 / k) for p, k in zip(past, offsets, strict=True)]
+        return torch.cat(steps, dim=-1)
+
+    def _history(self, batch: dict[str, Tensor]) -> Tensor | None:
+        """Motion history of a training batch, from the dataset's tables (clamped at the
+        episode's first frame, as at inference)."""
+        if not self.config.history_offsets:
+            return None
+        tables = self._require_tables()
+        index = batch["index"].to("cpu", torch.long)
+        start = tables.episode_start[index]
+        past = [
+            tables.tool_positions[torch.maximum(index - k, start)].to(batch[OBS_STATE].device)
+            for k in self.config.history_offsets
+        ]
+        return self._motion(self._tool_positions(batch), past)
+
+    def _live_history(self, batch: dict[str, Tensor]) -> Tensor | None:
+        """Motion history at inference: remembers this frame's tool positions, then compares
+        them with those ``history_offsets`` frames back (the first frame before that)."""
+        if not self.config.history_offsets:
+            return None
+        current = self._tool_positions(batch)
+        if self._past_positions and self._past_positions[-1].shape != current.shape:
+            self._past_positions.clear()  # another batch size: a new set of episodes
+        self._past_positions.append(current)
+        frames = list(self._past_positions)
+        past = [frames[max(len(frames) - 1 - k, 0)] for k in self.config.history_offsets]
+        return self._motion(current, past)
+
+    def _tool_positions(self, batch: dict[str, Tensor]) -> Tensor:
+        """The raw measured tool-tip positions ``probe.xyz, needle.xyz`` (m), (B, 6)."""
+        self._require_raw_positions(batch)
+        return batch[OBS_RAW_POSITIONS][:, : len(TOOL_POSITION_NAMES)]
+
+    def _require_raw_positions(self, batch: dict[str, Tensor]) -> None:
+        if OBS_RAW_POSITIONS not in batch:
+            raise KeyError(
+                f"'{OBS_RAW_POSITIONS}' missing from the batch: run it through the PhaseACT "
+                "pre-processor (lerobot.policies.make_pre_post_processors)"
+            )
+
+    def _require_tables(self) -> FrameTables:
+        if self._tables is None:
+            raise RuntimeError(
+                "PhaseACT's training needs per-frame tables of its dataset (phases of the chunk's "
+                "steps, past tool positions): build the policy with `dataset_meta` (make_policy "
+                "does) or call `set_frame_tables`"
+            )
+        return self._tables
 
     def _check_finite(self, batch: dict[str, Tensor], keys: list[str]) -> None:
         bad = [k for k in keys if not bool(torch.isfinite(batch[k]).all())]
@@ -414,7 +462,11 @@ class PhaseACTPolicy(PreTrainedPolicy):
         self.eval()
         self._check_finite(batch, self._input_keys)
         phase = self._live_phase(batch)
-        out = self.model(batch, phase)
+        self._require_raw_positions(batch)
+        history = kwargs.get("history")
+        if history is None:
+            history = self._live_history(batch)
+        out = self.model(batch, phase, history)
         if out["phase_logits"] is not None:
             self._report_phase(out["phase_logits"].argmax(-1), phase)
         return out["actions"]
@@ -437,27 +489,22 @@ class PhaseACTPolicy(PreTrainedPolicy):
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
         """One action per call from the queued chunk; a phase change discards the queue."""
         self.eval()
+        history = self._live_history(batch)  # every frame, also while the queue serves
         if self.config.temporal_ensemble_coeff is not None:
-            return self.temporal_ensembler.update(self.predict_action_chunk(batch))
+            return self.temporal_ensembler.update(self.predict_action_chunk(batch, history=history))
         phase = self._live_phase(batch)
         if self._action_queue and not torch.equal(phase, self._queue_phase):
             self._action_queue.clear()
         if not self._action_queue:
-            chunk = self.predict_action_chunk(batch)[:, : self.config.n_action_steps]
+            chunk = self.predict_action_chunk(batch, history=history)
+            chunk = chunk[:, : self.config.n_action_steps]
             self._action_queue.extend(chunk.transpose(0, 1))
             self._queue_phase = phase.clone()
         return self._action_queue.popleft()
 
     def _step_phases(self, batch: dict[str, Tensor], phase: Tensor, n_steps: int) -> Tensor:
         """Phase id of the frame of every chunk step, (B, n_steps), from the per-frame lookup."""
-        if self._phase_by_index is None:
-            raise RuntimeError(
-                "PhaseACT's mask loss needs the phase of every step of the action chunk: build the "
-                "policy with `dataset_meta` (make_policy does) or call `set_phase_lookup`"
-            )
-        if "index" not in batch:
-            raise KeyError("PhaseACT's mask loss needs the dataset frame 'index' in the batch")
-        lookup = self._phase_by_index
+        lookup = self._require_tables().phase
         frames = batch["index"].to("cpu", torch.long)[:, None] + torch.arange(n_steps)
         steps = lookup[frames.clamp(max=lookup.numel() - 1)]
         if not torch.equal(steps[:, 0], phase.cpu()):
@@ -478,8 +525,11 @@ class PhaseACTPolicy(PreTrainedPolicy):
         ``reduction="none"`` returns the per-sample loss (for LeRobot's sample weighting).
         """
         self._check_finite(batch, [*self._input_keys, ACTION])
+        if "index" not in batch:
+            raise KeyError("PhaseACT's training needs the dataset frame 'index' in the batch")
         phase = self._live_phase(batch)
-        out = self.model(batch, phase)
+        self._require_raw_positions(batch)
+        out = self.model(batch, phase, self._history(batch))
         target = batch[ACTION]
         valid = (~batch[ACTION_IS_PAD]).to(target.dtype)  # (B, S)
         step_phase = self._step_phases(batch, phase, target.shape[1])
