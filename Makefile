@@ -12,7 +12,7 @@ export MUJOCO_GL ?= egl
 export LP_NUM_THREADS ?= 0
 export PYTHONHASHSEED := 0
 
-.PHONY: venv system-deps test test-fast demo lint format bench clean
+.PHONY: venv system-deps test test-fast demo expert-demo pipeline lint format bench clean
 
 # LeRobot decodes dataset videos with torchcodec, which loads FFmpeg's shared libraries (4-7);
 # without them it falls back to PyAV and prints a warning at every start. As root with apt,
@@ -43,10 +43,19 @@ test: $(STAMP) system-deps
 test-fast: $(STAMP) system-deps
 	$(VENV)/bin/python -m pytest -q -m 'not slow'
 
-# The scripted clinician runs the whole procedure on the embedded simulation (JSON line:
-# success rate, targeting error, phase durations).
+# The committed PhaseACT checkpoint does the whole procedure on the embedded simulation, on
+# three held-out seeds, through LeRobot's evaluation (daiss-eval prints its report).
 demo: $(STAMP) system-deps
+	$(VENV)/bin/daiss-eval --config_path=configs/eval_sim.yaml \
+		--policy.path=checkpoints/phase_act_sim --eval.n_episodes=3 --output_dir=outputs/eval/demo
+
+# The scripted clinician on five seeds (JSON line: success rate, targeting error, phases).
+expert-demo: $(STAMP) system-deps
 	$(VENV)/bin/daiss-expert-eval --n-episodes 5 --start-seed 100
+
+# record → train → evaluate at a small scale (examples/sim_pipeline.sh; about 10 min).
+pipeline: $(STAMP) system-deps
+	VENV_BIN=$(VENV)/bin examples/sim_pipeline.sh
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks examples
