@@ -32,7 +32,7 @@ TASK = "Insert the needle into the lesion under ultrasound guidance"
 def _seeds(text: str) -> range:
     start, _, stop = text.partition(":")
     if not stop or int(stop) <= int(start):
-        raise argparse.ArgumentTypeError(f"--seeds must be START:STOP with STOP > START, got {text}")
+        raise argparse.ArgumentTypeError(f"--seeds must be START:STOP, STOP > START; got {text}")
     return range(int(start), int(stop))
 
 
