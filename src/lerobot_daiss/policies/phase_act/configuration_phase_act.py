@@ -6,10 +6,12 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+import numpy as np
 from lerobot.configs import FeatureType, NormalizationMode, PreTrainedConfig
 from lerobot.optim import AdamWConfig
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from lerobot_daiss.clinician.scripted_clinician import nominal_fr3_T_panda
 from lerobot_daiss.features import PHASE_NAME, action_names, image_feature_key, state_names
 from lerobot_daiss.phases import N_PHASES, Phase
 
@@ -89,6 +91,10 @@ class PhaseACTConfig(PreTrainedConfig):
     external_cameras: list[str] = field(default_factory=list)
     """Image feature keys of the external cameras to use, e.g.
     ``["observation.images.overhead"]``; empty: ultrasound, state and plan only."""
+    fr3_T_panda: list[list[float]] = field(default_factory=lambda: nominal_fr3_T_panda().tolist())
+    """The needle arm's base in the probe arm's base (4 × 4, m; the base-to-base
+    calibration; the simulated work cell's by default): the plan (FR3 base) is also given to
+    the policy as seen from the needle tip, in the needle arm's base frame."""
     history_offsets: list[int] = field(default_factory=lambda: [5, 15])
     """Frames back at which the tool-tip motion is taken (current minus past position, per
     frame); empty: no motion history."""
@@ -179,6 +185,11 @@ class PhaseACTConfig(PreTrainedConfig):
                 "temporal ensembling averages chunks anchored at different states, which relative "
                 "actions cannot be: set use_relative_actions=false to ensemble"
             )
+        transform = np.asarray(self.fr3_T_panda, dtype=float)
+        if transform.shape != (4, 4) or not np.allclose(
+            transform[:3, :3] @ transform[:3, :3].T, np.eye(3), atol=1e-6
+        ):
+            raise ValueError(f"fr3_T_panda must be a 4x4 rigid transform, got {self.fr3_T_panda}")
         if any(int(k) < 1 for k in self.history_offsets):
             raise ValueError(f"history_offsets must be >= 1 frame, got {self.history_offsets}")
         if self.n_obs_steps != 1:

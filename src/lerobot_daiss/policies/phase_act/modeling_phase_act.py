@@ -47,8 +47,8 @@ from .processor_phase_act import OBS_PHASE, OBS_RAW_POSITIONS, TOOL_POSITION_NAM
 logger = logging.getLogger(__name__)
 
 ACTION_IS_PAD = "action_is_pad"
-PLAN_FROM_PROBE_SCALE = 100.0
-"""Per metre: the plan-from-probe offsets enter the plan token in units of 10 mm."""
+PLAN_FROM_TOOLS_SCALE = 100.0
+"""Per metre: the plan-from-tool offsets enter the plan token in units of 10 mm."""
 _LOADING_CHECKPOINT = contextvars.ContextVar("phase_act_loading_checkpoint", default=False)
 """Set while `from_pretrained` builds the policy: the checkpoint supersedes backbone files."""
 
@@ -191,8 +191,12 @@ class PhaseACT(nn.Module):
         self.source_embed = nn.Embedding(len(self.camera_keys) + 1, dim)
 
         self.proprio_encoder = _mlp(len(proprio), dim, dim)
-        # The plan token sees the plan and the plan's entry and target from the probe tip.
-        self.plan_encoder = _mlp(len(plan) + 6, dim, dim)
+        # The plan token sees the plan, its entry and target from the probe tip (FR3 base),
+        # and its entry, target and direction from the needle tip (Panda base).
+        transform = torch.tensor(config.fr3_T_panda, dtype=torch.float32)
+        self.register_buffer("panda_R_fr3", transform[:3, :3].T.contiguous(), persistent=False)
+        self.register_buffer("fr3_p_panda", transform[:3, 3].contiguous(), persistent=False)
+        self.plan_encoder = _mlp(len(plan) + 15, dim, dim)
         self.latent_proj = nn.Linear(config.latent_dim, dim)
         n_history = len(config.history_offsets) * len(TOOL_POSITION_NAMES)
         self.history_encoder = _mlp(n_history, dim, dim) if n_history else None
@@ -225,6 +229,23 @@ class PhaseACT(nn.Module):
             self.vae_out = nn.Linear(dim, 2 * config.latent_dim)
         if config.use_phase_head:
             self.phase_head = nn.Linear(dim, N_PHASES)
+
+    def _plan_from_tools(self, raw: Tensor) -> Tensor:
+        """From the raw positions (probe tip, needle tip, entry, target; m): entry and target
+        minus the probe tip (FR3 base), entry and target minus the needle tip and the unit
+        insertion direction (Panda base); offsets in units of 10 mm. (B, 15)"""
+        probe, needle, plan = raw[:, :3], raw[:, 3:6], raw[:, 6:12].reshape(-1, 2, 3)
+        in_panda = (plan - self.fr3_p_panda) @ self.panda_R_fr3.T  # (B, 2, 3)
+        direction = in_panda[:, 1] - in_panda[:, 0]
+        direction = direction / direction.norm(dim=-1, keepdim=True).clamp_min(1e-6)
+        return torch.cat(
+            [
+                (plan - probe[:, None]).flatten(1) * PLAN_FROM_TOOLS_SCALE,
+                (in_panda - needle[:, None]).flatten(1) * PLAN_FROM_TOOLS_SCALE,
+                direction,
+            ],
+            dim=-1,
+        )
 
     def _latent(self, proprio: Tensor, batch: dict[str, Tensor]) -> tuple[Tensor, Tensor, Tensor]:
         """CVAE posterior from [cls, state, action chunk]; returns (sample, mu, 2·log σ)."""
@@ -261,9 +282,7 @@ class PhaseACT(nn.Module):
         """Predict a chunk. ``batch`` is normalized, with the raw positions of the
         pre-processor's `RawPositionsStep`; ``phase`` holds the live phase ids (B,);
         ``history`` the tool-tip motion (B, offsets·6), mm per frame."""
-        raw = batch[OBS_RAW_POSITIONS]
-        # Entry and target minus the probe tip (FR3 base), in units of 10 mm.
-        plan_from_probe = (raw[:, 6:] - raw[:, :3].repeat(1, 2)) * PLAN_FROM_PROBE_SCALE
+        plan_from_tools = self._plan_from_tools(batch[OBS_RAW_POSITIONS])
         state = batch[OBS_STATE]
         bsz = state.shape[0]
         proprio = state.index_select(-1, self.proprio_idx)
@@ -277,7 +296,7 @@ class PhaseACT(nn.Module):
             self.latent_proj(latent),
             self.proprio_encoder(proprio),
             self.plan_encoder(
-                torch.cat([state.index_select(-1, self.plan_idx), plan_from_probe], dim=-1)
+                torch.cat([state.index_select(-1, self.plan_idx), plan_from_tools], dim=-1)
             ),
         ]
         if self.history_encoder is not None:
