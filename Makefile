@@ -12,7 +12,7 @@ export MUJOCO_GL ?= egl
 export LP_NUM_THREADS ?= 0
 export PYTHONHASHSEED := 0
 
-.PHONY: venv system-deps test test-fast demo expert-demo pipeline lint format bench clean
+.PHONY: venv system-deps test test-fast demo pipeline lint format bench clean
 
 # LeRobot decodes dataset videos with torchcodec, which loads FFmpeg's shared libraries (4-7);
 # without them it falls back to PyAV and prints a warning at every start. As root with apt,
@@ -43,15 +43,13 @@ test: $(STAMP) system-deps
 test-fast: $(STAMP) system-deps
 	$(VENV)/bin/python -m pytest -q -m 'not slow'
 
-# The committed PhaseACT checkpoint does the whole procedure on the embedded simulation, on
-# three held-out seeds, through LeRobot's evaluation (daiss-eval prints its report).
+# The embedded simulation: the scripted clinician does the whole procedure on five seeds
+# (one JSON line), then the committed PhaseACT checkpoint tries it on three held-out seeds
+# through LeRobot's evaluation (daiss-eval prints its report; docs/results/phase_act_sim.md).
 demo: $(STAMP) system-deps
+	$(VENV)/bin/daiss-expert-eval --n-episodes 5 --start-seed 100
 	$(VENV)/bin/daiss-eval --config_path=configs/eval_sim.yaml \
 		--policy.path=checkpoints/phase_act_sim --eval.n_episodes=3 --output_dir=outputs/eval/demo
-
-# The scripted clinician on five seeds (JSON line: success rate, targeting error, phases).
-expert-demo: $(STAMP) system-deps
-	$(VENV)/bin/daiss-expert-eval --n-episodes 5 --start-seed 100
 
 # record → train → evaluate at a small scale (examples/sim_pipeline.sh; about 10 min).
 pipeline: $(STAMP) system-deps

@@ -6,6 +6,7 @@ robot; the ``daiss_*`` strategies restore the DAISS contract (`config_daiss_roll
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -100,7 +101,8 @@ def test_base_strategy_runs_a_whole_sim_episode(checkpoint):
     # sim time, so 45 s of rollout at ≥ 7 Hz (a loaded 2-core machine) is ≥ 20 s of it
     ended = [line for line in log.splitlines() if "sim episode 0 (seed 0) ended after" in line]
     assert ended, log[-3000:]
-    assert float(ended[0].split("ended after ")[1].split(" s")[0]) >= 20.0
+    simulated = re.search(r"\(([\d.]+) s simulated\)", ended[0])
+    assert simulated and float(simulated.group(1)) >= 20.0, ended[0]
     assert "Could not return to initial position" not in log
 
 
