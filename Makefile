@@ -51,7 +51,7 @@ demo: $(STAMP) system-deps
 	$(VENV)/bin/daiss-eval --config_path=configs/eval_sim.yaml \
 		--policy.path=checkpoints/phase_act_sim --eval.n_episodes=3 --output_dir=outputs/eval/demo
 
-# record → train → evaluate at a small scale (examples/sim_pipeline.sh; about 10 min).
+# record → train → evaluate at a small scale (examples/sim_pipeline.sh; about 5 min).
 pipeline: $(STAMP) system-deps
 	VENV_BIN=$(VENV)/bin examples/sim_pipeline.sh
 
