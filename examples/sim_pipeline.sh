@@ -3,7 +3,7 @@
 #   record (daiss-sim-demos) → drop the unused cameras (lerobot-edit-dataset)
 #   → train PhaseACT (lerobot-train) → evaluate it (daiss-eval = lerobot-eval + report).
 # Usage: examples/sim_pipeline.sh [WORKDIR] [EPISODES] [STEPS] [EVAL_EPISODES]
-# Defaults (6 episodes, 400 steps, 3 evaluation episodes) take about 10 min on a 2-core CPU;
+# Defaults (6 episodes, 400 steps, 3 evaluation episodes) took 4 min 41 s on a 2-core CPU;
 # the result is a working pipeline, not a useful policy (README, "Results" for that).
 set -euo pipefail
 WORK=${1:-outputs/pipeline}
