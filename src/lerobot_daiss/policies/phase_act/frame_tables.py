@@ -44,7 +44,8 @@ class FrameTables(NamedTuple):
     """Global index of the first frame of each frame's episode (int64)."""
 
 
-def _read_columns(dataset_meta) -> dict[str, np.ndarray]:
+def read_frame_columns(dataset_meta) -> dict[str, np.ndarray]:
+    """The four columns of every frame, sorted by ``index`` (read once, used by both tables)."""
     import pyarrow.parquet as pq
 
     root = Path(dataset_meta.root)
@@ -74,10 +75,14 @@ def _position_columns(state_names: list[str], tools: tuple[str, ...]) -> list[in
 
 
 def frame_tables_from_dataset(
-    dataset_meta, state_names: list[str], tools: tuple[str, ...] = ("probe", "needle")
+    dataset_meta,
+    state_names: list[str],
+    tools: tuple[str, ...] = ("probe", "needle"),
+    columns: dict[str, np.ndarray] | None = None,
 ) -> FrameTables:
-    """Read the tables of a local LeRobot dataset (see the module docstring)."""
-    columns = _read_columns(dataset_meta)
+    """Read the tables of a local LeRobot dataset (see the module docstring); ``columns``:
+    `read_frame_columns` already read."""
+    columns = read_frame_columns(dataset_meta) if columns is None else columns
     index = columns["index"]
     phase = np.rint(columns[OBS_STATE][:, state_names.index(PHASE_NAME)])
     if not np.all((phase >= 0) & (phase < N_PHASES)):
@@ -98,12 +103,15 @@ def frame_tables_from_dataset(
 
 
 def relative_action_stats(
-    dataset_meta, chunk_size: int, exclude: list[str]
+    dataset_meta,
+    chunk_size: int,
+    exclude: list[str],
+    columns: dict[str, np.ndarray] | None = None,
 ) -> dict[str, list[float]]:
     """Statistics of the actions minus the measured state of each chunk's first frame, over
     every chunk inside one episode (LeRobot's ``compute_relative_action_stats``); names
     matching ``exclude`` stay absolute."""
-    columns = _read_columns(dataset_meta)
+    columns = read_frame_columns(dataset_meta) if columns is None else columns
     stats = compute_relative_action_stats(
         hf_dataset=columns,
         features=dataset_meta.features,

@@ -41,7 +41,12 @@ from lerobot_daiss.features import PHASE_NAME
 from lerobot_daiss.phases import N_PHASES, Phase
 
 from .configuration_phase_act import NEEDLE_PREFIX, PLAN_PREFIX, PROBE_PREFIX, PhaseACTConfig
-from .frame_tables import FrameTables, frame_tables_from_dataset, relative_action_stats
+from .frame_tables import (
+    FrameTables,
+    frame_tables_from_dataset,
+    read_frame_columns,
+    relative_action_stats,
+)
 from .processor_phase_act import OBS_PHASE, OBS_RAW_POSITIONS, TOOL_POSITION_NAMES
 
 logger = logging.getLogger(__name__)
@@ -355,10 +360,13 @@ class PhaseACTPolicy(PreTrainedPolicy):
         self.register_buffer("phase_loss_weights", weights, persistent=False)
         self._tables: FrameTables | None = None
         if dataset_meta is not None:
-            self.set_frame_tables(frame_tables_from_dataset(dataset_meta, config.state_names))
+            columns = read_frame_columns(dataset_meta)  # one pass over the parquet files
+            self.set_frame_tables(
+                frame_tables_from_dataset(dataset_meta, config.state_names, columns=columns)
+            )
             if config.use_relative_actions and config.relative_action_stats is None:
                 config.relative_action_stats = relative_action_stats(
-                    dataset_meta, config.chunk_size, config.relative_exclude_joints
+                    dataset_meta, config.chunk_size, config.relative_exclude_joints, columns
                 )
         self._input_keys = [OBS_STATE, *config.image_features]
         if config.temporal_ensemble_coeff is not None:
