@@ -105,6 +105,18 @@ def test_moving_probe_is_not_a_stable_view():
     assert set(run(tracker, jittery)) == {Phase.ANATOMICAL_SCANNING}
 
 
+def test_an_off_centre_target_is_not_the_target_plane():
+    """A target 3 mm off the centre line is not accepted (the needle's entry would come 3 mm
+    closer to the probe housing); within 1.5 mm it is."""
+    tracker = PhaseTracker()
+    run(tracker, [(features(), PROBE, far_needle())] * 3)
+    assert set(run(tracker, [(features(target_at=(0.003, 0.03)), PROBE, far_needle())] * 20)) == {
+        Phase.ANATOMICAL_SCANNING
+    }
+    run(tracker, [(features(target_at=(0.0014, 0.03)), PROBE, far_needle())] * 6)
+    assert tracker.phase == Phase.NEEDLE_ALIGNMENT
+
+
 def reach_alignment(tracker):
     run(tracker, [(features(), PROBE, far_needle())] * 3)
     run(tracker, [(features(target_at=(0.0, 0.03)), PROBE, far_needle())] * 6)

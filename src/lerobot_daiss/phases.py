@@ -44,8 +44,10 @@ class PhaseTrackerConfig:
     """0 → 1: frames in a row with the image showing coupled tissue."""
     view_frames: int = 5
     """1 → 2: frames in a row with the target in view, centred and the view stable."""
-    max_target_offset: float = 0.005
-    """Target centroid's distance from the image centre line (m)."""
+    max_target_offset: float = 0.0015
+    """Target centroid's distance from the image centre line (m). The needle planner keeps
+    the entry ``entry_clearance`` from the target's line, so a target this far off centre
+    towards the needle's side brings the entry this much closer to the probe housing."""
     max_probe_speed: float = 0.004
     """Probe tool-tip speed (m/s) below which the view counts as stable."""
     max_target_jitter: float = 0.0015

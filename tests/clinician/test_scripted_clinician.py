@@ -182,3 +182,42 @@ def test_largest_section_of_a_large_lesion_is_the_vertex_of_its_radii():
     assert section.elevation == pytest.approx(centre, abs=1e-6)
     assert section.radius == pytest.approx(radius, rel=1e-3)
     assert section.lateral == pytest.approx(0.001)
+
+
+MID_SWEEP_SEED = 8
+"""The tracker accepts this seed's view while the clinician is still sweeping."""
+
+
+def test_probe_holds_the_view_from_the_frame_the_tracker_accepts_it(sim):
+    """Once the phase is NEEDLE_ALIGNMENT the probe command stays put (tremor only) and the
+    needle moves: a demonstration never shows a sweep in that phase."""
+    obs = sim.reset(MID_SWEEP_SEED)
+    expert = ScriptedClinician(MID_SWEEP_SEED, sim.fr3_T_panda)
+    expert.reset(obs)
+    actions = []
+    while len(actions) < 400 and obs.phase < Phase.NEEDLE_ALIGNMENT:
+        actions.append(expert.act(obs))
+        sim.apply_action(actions[-1])
+        obs = sim.observe()
+    assert obs.phase == Phase.NEEDLE_ALIGNMENT
+    held = []
+    for _ in range(30):
+        held.append(expert.act(obs))
+        sim.apply_action(held[-1])
+        obs = sim.observe()
+    held = np.array(held)
+    # tremor: std ≤ 0.2 mm per axis, so ≤ 1 mm over 30 frames; a sweep moves ≥ 2 mm/s × 2 s
+    assert np.abs(held[:, :3] - held[0, :3]).max() < 0.001
+    assert np.linalg.norm(held[-1, 7:10] - held[0, 7:10]) > 0.02
+
+
+def test_labels_follow_the_phase_whoever_drove_there(sim):
+    """Under DAgger the policy may reach a phase the clinician's own steps have not: its
+    label is then the next phase's (the needle starts, then inserts)."""
+    obs = sim.reset(4)
+    expert = ScriptedClinician(4, sim.fr3_T_panda)
+    expert.reset(obs)
+    expert.act(replace(obs, phase=Phase.NEEDLE_ALIGNMENT))
+    assert expert.step.name.startswith("NEEDLE")
+    expert.act(replace(obs, phase=Phase.NEEDLE_INSERTION))
+    assert expert.step.name == "INSERT"

@@ -10,7 +10,9 @@ machine over `Step`s, one method each:
 1. SWEEP_START, SWEEP, RETURN, CENTRE, HOLD_VIEW: sweep along the probe's elevation axis
    (±``sweep_half_range`` around the prior) while reading the image, stop once the target
    has come and gone, go back to the elevation of the largest lesion cross-section
-   (`largest_section`), centre the lesion laterally and hold still;
+   (`largest_section`), centre the lesion laterally and hold still. The moment the
+   tracker accepts a view (phase 2), wherever the sweep is, the probe holds it there
+   (`_follow_tracker`): in a demonstration the phase alone says whether the probe scans;
 2. NEEDLE_ALIGN, NEEDLE_PRE_ENTRY, NEEDLE_APPROACH (tracker in phase 2): needle to a
    stand-off, then a pre-entry pose back along the plan direction from the entry point,
    needle +z along the direction, then approach the entry point;
@@ -90,6 +92,12 @@ class Step(Enum):
     INSERT = auto()
     CONFIRM = auto()
     FINISHED = auto()
+
+
+_SCANNING = frozenset(list(Step)[: list(Step).index(Step.NEEDLE_ALIGN)])
+"""The probe's steps, before the tracker accepts a view."""
+_ALIGNING = frozenset({Step.NEEDLE_ALIGN, Step.NEEDLE_PRE_ENTRY, Step.NEEDLE_APPROACH})
+"""The needle's steps before the tracker accepts the alignment."""
 
 
 class View(NamedTuple):
@@ -201,6 +209,7 @@ class ScriptedClinician:
         view = self._view(obs)
         match = max(self.config.target_match_distance, self._section_radius)
         self._target_visible = lesion_at_plan(obs.ultrasound, view.probe, obs.plan.target, match)
+        self._follow_tracker(view)
         if self._pause > 0:
             self._pause -= 1
         else:
@@ -323,14 +332,10 @@ class ScriptedClinician:
                 self._goto(Step.HOLD_VIEW)
 
     def _hold_view(self, view: View) -> None:
-        """Hold the view until the tracker enters needle alignment (the needle then starts
-        in this same frame); no phase change within ``hold_timeout_s``: rescan."""
+        """Hold the view until the tracker enters needle alignment (`_follow_tracker`); no
+        phase change within ``hold_timeout_s``: rescan."""
         self._hold_count += 1
-        if view.obs.phase >= Phase.NEEDLE_ALIGNMENT:
-            self._plane_offset = needle_plane_offset(self._section_radius, self.config)
-            self._goto(Step.NEEDLE_ALIGN)
-            self._needle_align(view)
-        elif self._hold_count * self.dt > self.config.hold_timeout_s:
+        if self._hold_count * self.dt > self.config.hold_timeout_s:
             self._rescan()
 
     def _rescan(self) -> None:
@@ -363,6 +368,33 @@ class ScriptedClinician:
             and abs(target.centroid[1] - depth) <= window
         )
 
+    # -- following the tracker ----------------------------------------------------------
+
+    def _follow_tracker(self, view: View) -> None:
+        """Go on as soon as the phase tracker does: the phase in the observation is the
+        procedure's, so the demonstrations never show the probe still sweeping in
+        NEEDLE_ALIGNMENT or the needle still approaching in NEEDLE_INSERTION, and the labels
+        follow the phase whoever drove there (a policy under DAgger).
+
+        * NEEDLE_ALIGNMENT while scanning: the tracker has accepted this view, so the probe
+          holds it (where it is, at the commanded press depth; the needle line's offset from
+          the measured cross-section) and the needle starts this frame;
+        * NEEDLE_INSERTION while aligning: the insertion starts, along the plan direction.
+        """
+        phase = view.obs.phase
+        if phase >= Phase.NEEDLE_ALIGNMENT and self.step in _SCANNING:
+            self.probe_cmd[:2] = view.probe.position[:2]
+            target = view.obs.ultrasound.target
+            visible = target.visible and np.isfinite(target.radius)
+            self._section_radius = float(target.radius) if visible else self._section_radius
+            self._plane_offset = needle_plane_offset(self._section_radius, self.config)
+            self._pause = 0
+            self.step = Step.NEEDLE_ALIGN
+        elif phase >= Phase.NEEDLE_INSERTION and self.step in _ALIGNING:
+            self._insert_direction = view.obs.plan.direction.copy()
+            self._pause = 0
+            self.step = Step.INSERT
+
     # -- needle: alignment and insertion --------------------------------------------------
 
     def _needle_align(self, view: View) -> None:
@@ -386,16 +418,13 @@ class ScriptedClinician:
             self._goto(Step.NEEDLE_APPROACH)
 
     def _needle_approach(self, view: View) -> None:
-        """To ``approach_gap`` before the entry point; INSERT once the tracker is in the
-        insertion phase."""
+        """To ``approach_gap`` before the entry point, until the tracker enters the
+        insertion phase (`_follow_tracker`)."""
         plan = view.obs.plan
         self._steer_needle(plan)
         goal = plan.entry + self._needle_shift - self.config.approach_gap * plan.direction
         step = self._needle_step(self.config.approach_speed)
         self.needle_cmd, _ = _toward(self.needle_cmd, goal, step)
-        if view.obs.phase >= Phase.NEEDLE_INSERTION:
-            self._insert_direction = plan.direction.copy()
-            self._goto(Step.INSERT)
 
     def _steer_needle(self, plan: NeedlePlan) -> bool:
         """Update the needle line's elevation shift and turn the needle towards the plan
