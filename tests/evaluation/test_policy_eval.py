@@ -9,6 +9,7 @@ import subprocess
 from pathlib import Path
 
 import pytest
+from rerun.chunk import RrdReader
 
 from lerobot_cli import BIN, run_cli
 from lerobot_daiss.envs.needle_insertion_env import FailureReason, phase_metric
@@ -18,10 +19,12 @@ from lerobot_daiss.evaluation.policy_eval import (
     REPORT_JSON,
     CheckpointError,
     check_checkpoint,
+    pop_rrd_dir,
     report_from_eval_info,
     write_report,
 )
 from lerobot_daiss.phases import Phase
+from lerobot_daiss.viz import entities
 
 SMALL_IMAGES = {
     "camera_height": 48,
@@ -156,6 +159,19 @@ def test_check_checkpoint_names_the_missing_path(tmp_path):
     check_checkpoint(None)
 
 
+def test_rrd_dir_is_daiss_evals_own_argument():
+    lerobot_args = ["--policy.path=x", "--env.type=daiss", "--eval.n_episodes=2"]
+    for given in (["--daiss.rrd_dir=out/rrd"], ["--daiss.rrd_dir", "out/rrd"]):
+        assert pop_rrd_dir([*lerobot_args[:1], *given, *lerobot_args[1:]]) == (
+            Path("out/rrd"),
+            lerobot_args,
+        )
+    assert pop_rrd_dir(lerobot_args) == (None, lerobot_args)
+    for empty in (["--daiss.rrd_dir"], ["--daiss.rrd_dir="]):
+        with pytest.raises(ValueError, match=re.escape("--daiss.rrd_dir needs a directory")):
+            pop_rrd_dir([*lerobot_args, *empty])
+
+
 @pytest.mark.slow
 def test_missing_checkpoint_fails_with_one_message(tmp_path):
     missing = tmp_path / "train" / "checkpoints" / "last" / "pretrained_model"
@@ -231,6 +247,8 @@ def test_daiss_eval_end_to_end(tiny_checkpoint, tmp_path):
             "--eval.batch_size=1",
             "--seed=1000",
             f"--output_dir={out}",
+            "--daiss.rrd_dir",
+            str(out / "rrd"),
         ],
         300,
     )
@@ -249,12 +267,45 @@ def test_daiss_eval_end_to_end(tiny_checkpoint, tmp_path):
     assert {r["failure_reason"] for r in rows} == {"timeout in phase 0 (PROBE_POSITIONING)"}
     assert _json_line(log) == report["aggregate"]
     assert "daiss-eval: success 0.0% (0/2 episodes)" in log
+    # One .rrd per episode, ending with the episode's failure reason (tests/viz reads more).
+    for row in rows:
+        chunks = RrdReader(out / "rrd" / f"episode_{row['episode_ix']}.rrd").stream().to_chunks()
+        outcome = [
+            chunk.to_record_batch().to_pydict()["TextLog:text"]
+            for chunk in chunks
+            if chunk.entity_path == f"/{entities.OUTCOME}"
+        ]
+        assert outcome == [[[row["failure_reason"]]]]
 
     # The report alone, on the same file, gives the same report.
     (out / REPORT_JSON).unlink()
     again = run_cli([str(BIN / "daiss-eval"), "--report", str(out / "eval_info.json")], 120)
     assert _json_line(again) == report["aggregate"]
     assert (out / REPORT_JSON).is_file()
+
+
+@pytest.mark.slow
+def test_rrd_dir_needs_the_envs_in_this_process(tiny_checkpoint, tmp_path):
+    proc = subprocess.run(
+        [
+            str(BIN / "daiss-eval"),
+            f"--policy.path={tiny_checkpoint}",
+            "--env.type=daiss",
+            "--eval.n_episodes=2",
+            "--eval.batch_size=2",
+            f"--output_dir={tmp_path / 'eval'}",
+            f"--daiss.rrd_dir={tmp_path / 'rrd'}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode != 0
+    assert proc.stderr.strip().splitlines()[-1] == (
+        "daiss-eval: error: --daiss.rrd_dir records the envs in this process: add "
+        "--eval.use_async_envs=false (or --eval.batch_size=1)"
+    )
+    assert not (tmp_path / "rrd").exists()
 
 
 @pytest.mark.slow

@@ -4,15 +4,18 @@
 
     daiss-eval --policy.path=outputs/train/phase_act/checkpoints/last/pretrained_model \\
         --env.type=daiss --eval.n_episodes=10 --eval.batch_size=1 --seed=1000 \\
-        --output_dir=outputs/eval/phase_act
+        --output_dir=outputs/eval/phase_act [--daiss.rrd_dir=outputs/eval/phase_act/rrd]
     daiss-eval --report outputs/eval/phase_act/eval_info.json   # report an existing run
 
 The first form takes every ``lerobot-eval`` argument (LeRobot's ``EvalPipelineConfig``
 parsing; ``--config_path=configs/eval_sim.yaml`` too) and runs
 ``lerobot.scripts.lerobot_eval.eval_main``, which writes ``eval_info.json``. A
 ``--policy.path`` that names a local directory without a checkpoint fails first, with one
-message naming it (LeRobot would take it for a Hub repo id). Both forms then write,
-beside ``eval_info.json``:
+message naming it (LeRobot would take it for a Hub repo id). ``--daiss.rrd_dir=DIR`` (this
+command's own, off by default) also writes each episode's DAISS view with the policy's
+predicted chunks and its failure reason to ``DIR/episode_<episode_ix>.rrd``
+(`viz.rollout_recorder`; the envs must run in this process). Both forms then write, beside
+``eval_info.json``:
 
 * ``daiss_eval.json``: ``{"eval_info", "aggregate", "episodes"}``;
 * ``daiss_eval_episodes.csv``: one row per episode (`CSV_COLUMNS`);
@@ -57,6 +60,7 @@ EPISODES_CSV = "daiss_eval_episodes.csv"
 
 PHASE_COLUMNS = [phase_metric(p) for p in Phase]
 COUNTERS = ["commands_blocked", "commands_clamped", "actions_rejected", "collisions"]
+RRD_DIR_ARG = "--daiss.rrd_dir"
 METRICS = [
     "targeting_error_mm",
     "phase_reached",
@@ -151,7 +155,6 @@ def _episodes(eval_info: dict, path: Path) -> list[dict]:
                     f"success metric is {metrics['success']}"
                 )
             phase_reached = int(metrics["phase_reached"])
-            reason = FailureReason(int(metrics["failure_code"]))
             rows.append(
                 {
                     "episode_ix": ix,
@@ -163,10 +166,16 @@ def _episodes(eval_info: dict, path: Path) -> list[dict]:
                     "phase2_time_s": metrics["phase2_time_s"],
                     "target_in_view_fraction": metrics["target_in_view_fraction"],
                     **{name: int(metrics[name]) for name in COUNTERS},
-                    "failure_reason": reason.describe(phase_reached),
+                    "failure_reason": failure_reason(metrics),
                 }
             )
     return rows
+
+
+def failure_reason(metrics: dict[str, float]) -> str:
+    """`FailureReason.describe` of an episode's ``info["metrics"]``."""
+    reason = FailureReason(int(metrics["failure_code"]))
+    return reason.describe(int(metrics["phase_reached"]))
 
 
 def _stats(values: list[float]) -> dict:
@@ -249,15 +258,43 @@ def check_checkpoint(path: str | None) -> None:
         raise CheckpointError(f"checkpoint not found: {local} is not a directory")
 
 
-def run_lerobot_eval() -> Path:
-    """``lerobot-eval`` with this process's command line; returns its eval_info.json."""
+def pop_rrd_dir(args: list[str]) -> tuple[Path | None, list[str]]:
+    """``--daiss.rrd_dir`` (``=DIR`` or ``DIR``) out of ``args``, and the other arguments."""
+    rest, rrd_dir = [], None
+    arguments = iter(args)
+    for arg in arguments:
+        if arg == RRD_DIR_ARG:
+            rrd_dir = next(arguments, "")
+        elif arg.startswith(f"{RRD_DIR_ARG}="):
+            rrd_dir = arg.removeprefix(f"{RRD_DIR_ARG}=")
+        else:
+            rest.append(arg)
+    if rrd_dir == "":
+        raise ValueError(f"{RRD_DIR_ARG} needs a directory")
+    return (None if rrd_dir is None else Path(rrd_dir)), rest
+
+
+def run_lerobot_eval(rrd_dir: Path | None = None) -> Path:
+    """``lerobot-eval`` with this process's command line; returns its eval_info.json.
+    ``rrd_dir``: also write each episode's .rrd there (`record_rollouts`)."""
     from lerobot.configs import parser
     from lerobot.configs.eval import EvalPipelineConfig
     from lerobot.scripts.lerobot_eval import eval_main
 
     @parser.wrap()
     def evaluate(cfg: EvalPipelineConfig) -> Path:
-        eval_main(cfg)
+        if rrd_dir is None:
+            eval_main(cfg)
+        else:
+            from lerobot_daiss.viz.rollout_recorder import record_rollouts
+
+            if cfg.eval.use_async_envs and cfg.eval.batch_size > 1:
+                sys.exit(
+                    f"daiss-eval: error: {RRD_DIR_ARG} records the envs in this process: add "
+                    "--eval.use_async_envs=false (or --eval.batch_size=1)"
+                )
+            with record_rollouts(rrd_dir, cfg.eval.n_episodes, failure_reason):
+                eval_main(cfg)
         return Path(cfg.output_dir) / EVAL_INFO
 
     return evaluate()
@@ -279,12 +316,14 @@ def main() -> None:
         from lerobot.utils.utils import init_logging
 
         try:
+            rrd_dir, args = pop_rrd_dir(args)
             check_checkpoint(parser.get_path_arg("policy", args))
-        except CheckpointError as error:
+        except ValueError as error:
             sys.exit(f"daiss-eval: error: {error}")
+        sys.argv[1:] = args  # LeRobot's parser reads sys.argv; --daiss.* is not its
         init_logging()
         register_third_party_plugins()
-        eval_info = run_lerobot_eval()
+        eval_info = run_lerobot_eval(rrd_dir)
     try:
         report = report_from_eval_info(eval_info)
     except ValueError as error:

@@ -65,6 +65,8 @@ class DaissFollower(Robot):
         self.backend = make_follower_backend(config)
         self.rejected_actions = 0
         self._holding = False
+        self.live_view = None
+        """`viz.live_view.LiveView` while connected with ``config.live_view``."""
 
     # -- features --------------------------------------------------------------------------
 
@@ -99,6 +101,10 @@ class DaissFollower(Robot):
         else:
             logger.warning("%s connected without a base-to-base calibration", self)
         self.configure()
+        if self.config.live_view:
+            from lerobot_daiss.viz.live_view import LiveView
+
+            self.live_view = LiveView.start(self)
 
     @property
     def is_calibrated(self) -> bool:
@@ -141,6 +147,8 @@ class DaissFollower(Robot):
                 frame.episode_start,
             ),
         )
+        if self.live_view is not None:
+            self.live_view.log_observation(frame)
         observation = dict(zip(features.state_names(), frame.state.tolist(), strict=True))
         observation.update(frame.images)
         return observation
@@ -162,6 +170,8 @@ class DaissFollower(Robot):
             probe, needle = self.backend.targets()
         self._holding = False
         sent = np.concatenate((probe.as_vector(), needle.as_vector()))
+        if self.live_view is not None:
+            self.live_view.log_action(sent)
         return dict(zip(names, sent.tolist(), strict=True))
 
     @check_if_not_connected
@@ -184,4 +194,7 @@ class DaissFollower(Robot):
     @check_if_not_connected
     def disconnect(self) -> None:
         follower_link.withdraw(self.id)
+        if self.live_view is not None:
+            self.live_view.close()
+            self.live_view = None
         self.backend.disconnect()

@@ -2,7 +2,9 @@
 
 Left: the 3-D work cell in the FR3 base frame (tool paths drawn up to the time cursor)
 above the phase timeline, the phase's loss weight and the collision clearance. Right: the
-ultrasound, wrist and overhead images above each arm's commanded vs measured tool tip.
+ultrasound, wrist and overhead images above each arm's commanded vs measured tool tip. With
+``events`` (rollouts, live followers): the safety counters beside the clearance and the text
+log of safety events, notes and the outcome under the tool tips.
 """
 
 from __future__ import annotations
@@ -35,10 +37,11 @@ def _up_to_cursor() -> rrb.VisibleTimeRanges:
 
 
 def daiss_blueprint(
-    cameras: Sequence[str] = features.IMAGE_KEYS, fps: float | None = None
+    cameras: Sequence[str] = features.IMAGE_KEYS, fps: float | None = None, events: bool = False
 ) -> rrb.Blueprint:
     """The DAISS layout, with an image view for each of ``cameras``; ``fps``: the frame
-    rate the viewer plays ``frame_index`` at (the dataset's)."""
+    rate the viewer plays ``frame_index`` at (the dataset's); ``events``: with the views of
+    `entities.EVENTS` and `entities.SAFETY_COUNT`."""
     scene = rrb.Spatial3DView(
         origin=entities.WORLD,
         name="work cell (FR3 base frame, m)",
@@ -47,12 +50,15 @@ def daiss_blueprint(
             position=EYE_POSITION, look_target=EYE_TARGET, eye_up=(0.0, 0.0, 1.0)
         ),
     )
+    series = [
+        rrb.TimeSeriesView(origin="plots/phase", name="phase id and loss weight"),
+        rrb.TimeSeriesView(origin=entities.CLEARANCE, name="collision clearance (m)"),
+    ]
+    if events:
+        series.append(rrb.TimeSeriesView(origin="plots/events", name="safety counters"))
     phase = rrb.Vertical(
         rrb.StateTimelineView(origin=entities.PHASE, name="phase"),
-        rrb.Horizontal(
-            rrb.TimeSeriesView(origin="plots/phase", name="phase id and loss weight"),
-            rrb.TimeSeriesView(origin=entities.CLEARANCE, name="collision clearance (m)"),
-        ),
+        rrb.Horizontal(*series),
         row_shares=[1, 1],
     )
     images = rrb.Grid(
@@ -64,10 +70,13 @@ def daiss_blueprint(
         )
         for arm in features.ARMS
     ]
+    under_images = tips
+    if events:
+        under_images = [*tips, rrb.TextLogView(origin=entities.EVENTS, name="events and outcome")]
     return rrb.Blueprint(
         rrb.Horizontal(
             rrb.Vertical(scene, phase, row_shares=[5, 2]),
-            rrb.Vertical(images, *tips, row_shares=[2, 1, 1]),
+            rrb.Vertical(images, *under_images, row_shares=[2, *([1] * len(under_images))]),
             column_shares=[3, 2],
         ),
         rrb.BlueprintPanel(state="collapsed"),

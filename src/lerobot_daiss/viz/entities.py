@@ -45,3 +45,21 @@ CLEARANCE = "plots/safety/clearance"
 TIP_MEASURED = {arm: f"plots/{arm}/measured" for arm in ARMS}
 TIP_COMMANDED = {arm: f"plots/{arm}/commanded" for arm in ARMS}
 CAMERA = {camera: f"cameras/{camera}" for camera in IMAGE_KEYS}
+CHUNK = {arm: f"world/chunk_{arm}" for arm in ARMS}
+"""The policy's predicted action chunk: the commanded tool-tip position of each of its steps
+(FR3 base frame), as points and the line through them, logged at the frame it was predicted."""
+
+EVENTS = "events"
+"""Text logs: `SAFETY_EVENTS`, `OUTCOME` and `NOTES`."""
+SAFETY_EVENTS = "events/safety"
+"""A line whenever a safety counter (`SAFETY_COUNTERS`) rose since the previous frame."""
+OUTCOME = "events/outcome"
+"""How the episode ended (e.g. ``timeout in phase 1 (ANATOMICAL_SCANNING)``), at its last frame."""
+NOTES = "events/notes"
+"""What the view cannot show, e.g. a policy that predicts no chunk."""
+SAFETY_COUNTERS = ("commands_blocked", "commands_clamped", "actions_rejected", "collisions")
+"""The command path's counters, as the env reports them in ``info["metrics"]``: control ticks
+the collision gate held an arm, arm commands the workspace box clamped, actions refused (NaN,
+inf, zero quaternion), policy steps that ended with the arms in contact."""
+SAFETY_COUNT = {name: f"plots/events/{name}" for name in SAFETY_COUNTERS}
+"""Each counter's value since the episode's start."""

@@ -2,9 +2,11 @@
 
 One `DaissFrameLogger.log_frame` per frame takes what every DAISS data source has: the
 ``observation.state`` vector (`features.state_names` order), the 14-D action and the camera
-images. A recorded dataset (`viz.dataset_viz`), a rollout or a live follower all feed it
-the same way; `log_static` draws what does not change (phantom, workspace boxes, styles).
-Entity paths and frames: `viz.entities`.
+images. A recorded dataset (`viz.dataset_viz`), a rollout (`viz.rollout_recorder`) or a
+live follower (`viz.live_view`) all feed it the same way; `log_static` draws what does not
+change (phantom, workspace boxes, styles). Rollouts and live followers add, at the current
+frame, the policy's predicted chunk (`log_chunk`), the safety counters (`log_safety_counts`)
+and the episode's outcome (`log_outcome`). Entity paths and frames: `viz.entities`.
 """
 
 from __future__ import annotations
@@ -36,6 +38,13 @@ NEEDLE_COLOR = (225, 225, 235)
 TOOL_AXIS_LENGTH_M = 0.03
 QUAD_TRIANGLES = np.array([[0, 2, 1], [0, 3, 2]])
 """The imaging quad's two triangles over `SceneGeometry.imaging_quad`'s corner order."""
+SAFETY_EVENT_TEXT = {
+    "commands_blocked": "collision gate held an arm on {n} control tick(s)",
+    "commands_clamped": "workspace box clamped {n} arm command(s)",
+    "actions_rejected": "{n} action(s) rejected (NaN, inf or zero quaternion): the arms hold",
+    "collisions": "the arms touched ({n} step(s))",
+}
+"""The `entities.SAFETY_EVENTS` line of a rise of ``n`` in each `entities.SAFETY_COUNTERS`."""
 
 _STATE_INDEX = {name: i for i, name in enumerate(features.state_names())}
 _PLAN_IN_STATE = [_STATE_INDEX[n] for n in features.PLAN_NAMES]
@@ -89,9 +98,12 @@ class DaissFrameLogger:
         self.reset()
 
     def reset(self) -> None:
-        """A new episode: the paths restart and the first phase is logged as a switch."""
+        """A new episode: the paths restart, the first phase is logged as a switch and the
+        safety counters count from zero."""
         self._last_tip: dict[str, np.ndarray] = {}
         self._last_phase: Phase | None = None
+        self._counts: dict[str, float] = {}
+        self._frame = (0, 0.0)
 
     def log_static(self) -> None:
         """The frames, the phantom, the workspace boxes, the needle and the plot styles."""
@@ -170,6 +182,8 @@ class DaissFrameLogger:
         log(entities.PHASE_ID, rr.SeriesLines(names="phase id"), static=True)
         log(entities.LOSS_WEIGHT, rr.SeriesLines(names="phase loss weight"), static=True)
         log(entities.CLEARANCE, rr.SeriesLines(names="clearance to 2r + c (m)"), static=True)
+        for name, entity in entities.SAFETY_COUNT.items():
+            log(entity, rr.SeriesLines(names=name.replace("_", " ")), static=True)
 
     def log_frame(
         self,
@@ -183,11 +197,12 @@ class DaissFrameLogger:
 
         ``state``: ``observation.state`` in `features.state_names` order; ``action``: the
         14-D command in `features.action_names` order (each arm's base frame); ``images``:
-        uint8 ``(H, W, 3)`` by camera name (`features.IMAGE_KEYS`), any subset.
+        uint8 ``(H, W, 3)`` by camera name (`features.IMAGE_KEYS`), any subset. It becomes the
+        current frame of the other ``log_*`` methods.
         """
         rec, scene = self.recording, self.scene
-        rec.set_time(entities.TIMELINES[0], sequence=int(frame_index))
-        rec.set_time(entities.TIMELINES[1], duration=float(timestamp))
+        self._frame = (int(frame_index), float(timestamp))
+        self._set_time()
         state = np.asarray(state, dtype=float)
         measured = tool_poses(state)
         in_fr3 = {"probe": measured["probe"], "needle": scene.needle_in_fr3(measured["needle"])}
@@ -230,9 +245,16 @@ class DaissFrameLogger:
         rec.log(entities.PLAN_LINE, rr.LineStrips3D([[entry, target]], colors=PLAN_COLORS[1]))
         self._log_phase(Phase(round(state[_STATE_INDEX[features.PHASE_NAME]])))
         if action is not None:
-            self._log_action(np.asarray(action, dtype=float))
+            self.log_action(action)
         if images:
             self._log_images(images)
+
+    def _set_time(self) -> None:
+        """Both timelines at the current frame, in the calling thread (Rerun's time is
+        per thread: a follower may be sent its action from another thread than observed)."""
+        frame_index, timestamp = self._frame
+        self.recording.set_time(entities.TIMELINES[0], sequence=frame_index)
+        self.recording.set_time(entities.TIMELINES[1], duration=timestamp)
 
     def _log_phase(self, phase: Phase) -> None:
         rec = self.recording
@@ -243,7 +265,10 @@ class DaissFrameLogger:
             rec.log(entities.PHASE, rr.StateChange(state=phase.name))
             self._last_phase = phase
 
-    def _log_action(self, action: np.ndarray) -> None:
+    def log_action(self, action: np.ndarray) -> None:
+        """The 14-D command of the current frame (`features.action_names` order, each arm's
+        base frame): its tool tips as points in the work cell and in the tip plots."""
+        self._set_time()
         rec = self.recording
         commanded = tool_poses(action, features.action_names())
         for arm, pose in commanded.items():
@@ -259,6 +284,53 @@ class DaissFrameLogger:
                 show_labels=False,
             ),
         )
+
+    def log_chunk(self, chunk: np.ndarray) -> None:
+        """A predicted action chunk ``(T, 14)`` (`features.action_names` order, each arm's
+        base frame, as the env or the robot receives them) at the current frame: each arm's
+        T commanded tool-tip positions in the FR3 base frame, points and the line through them."""
+        self._set_time()
+        chunk = np.asarray(chunk, dtype=float)
+        index = {name: i for i, name in enumerate(features.action_names())}
+        rotation, translation = self.scene.fr3_T_panda[:3, :3], self.scene.fr3_T_panda[:3, 3]
+        for arm in features.ARMS:
+            tips = chunk[:, [index[n] for n in features.pose_names(arm)[:3]]]
+            if arm == "needle":
+                tips = tips @ rotation.T + translation
+            self.recording.log(
+                entities.CHUNK[arm],
+                rr.Points3D(tips, colors=ARM_COLORS[arm], radii=1e-3),
+                rr.LineStrips3D([tips], colors=ARM_COLORS[arm], radii=3e-4),
+            )
+
+    def log_safety_counts(self, counts: Mapping[str, float]) -> None:
+        """The safety counters so far this episode (any of `entities.SAFETY_COUNTERS`) at the
+        current frame: each as a series, and a `entities.SAFETY_EVENTS` line for each that
+        rose since the previous call."""
+        self._set_time()
+        for name, count in counts.items():
+            count = float(count)
+            self.recording.log(entities.SAFETY_COUNT[name], rr.Scalars(count))
+            rise = count - self._counts.get(name, 0.0)
+            if rise > 0:
+                self.recording.log(
+                    entities.SAFETY_EVENTS,
+                    rr.TextLog(
+                        SAFETY_EVENT_TEXT[name].format(n=round(rise)), level=rr.TextLogLevel.WARN
+                    ),
+                )
+            self._counts[name] = count
+
+    def log_outcome(self, text: str, success: bool) -> None:
+        """How the episode ended, at the current frame (its last)."""
+        level = rr.TextLogLevel.INFO if success else rr.TextLogLevel.ERROR
+        self._set_time()
+        self.recording.log(entities.OUTCOME, rr.TextLog(text, level=level))
+
+    def log_note(self, text: str) -> None:
+        """A remark on what the view shows or lacks, at the current frame."""
+        self._set_time()
+        self.recording.log(entities.NOTES, rr.TextLog(text, level=rr.TextLogLevel.INFO))
 
     def _log_images(self, images: Mapping[str, np.ndarray]) -> None:
         rec = self.recording

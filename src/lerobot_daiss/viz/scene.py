@@ -2,13 +2,14 @@
 
 MuJoCo-free: a recorded dataset is viewed without the simulator. The pieces come from the
 package's own definitions: the workspace boxes and the collision gate from the command path
-(`CommandPathConfig.build`, or the pipeline a running follower holds), the image span from
-`ImagingGeometry`, the gel block from `PhantomSpec`.
+(`CommandPathConfig.build`, or the pipeline a running follower or simulation holds), the
+image span from `ImagingGeometry`, the gel block from `PhantomSpec`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -18,6 +19,9 @@ from lerobot_daiss.geometry import Pose, check_rigid_transform, make_transform
 from lerobot_daiss.perception import ImagingGeometry
 from lerobot_daiss.sim.config_simulation import SimulationConfig
 from lerobot_daiss.sim.phantom import PhantomSpec
+
+if TYPE_CHECKING:
+    from lerobot_daiss.sim.simulation import DaissSimulation
 
 NEEDLE_LENGTH_M = 0.12
 """Free needle length beyond the hub (``needle_shaft`` in sim_assets/panda.xml)."""
@@ -65,6 +69,22 @@ class SceneGeometry:
             imaging,
             world_T_phantom,
             size,
+        )
+
+    @classmethod
+    def from_simulation(cls, simulation: DaissSimulation) -> SceneGeometry:
+        """The geometry of a `DaissSimulation` episode (after its `reset`): its command
+        pipeline and ``fr3_T_panda``, its B-mode image's geometry and this episode's phantom
+        (pose and size drawn from the seed). Read through attributes: no MuJoCo import."""
+        pipeline = simulation.pipeline
+        return cls(
+            check_rigid_transform(simulation.fr3_T_panda, "fr3_T_panda"),
+            pipeline.gate,
+            pipeline.probe_workspace,
+            pipeline.needle_workspace,
+            simulation.ultrasound.geometry,
+            simulation.scene.world_T_phantom(),
+            np.asarray(simulation.phantom.size, dtype=float),
         )
 
     @classmethod
