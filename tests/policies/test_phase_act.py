@@ -11,6 +11,7 @@ import torch
 import torchvision
 from lerobot.configs import FeatureType, PolicyFeature, PreTrainedConfig
 from lerobot.policies import get_policy_class, make_pre_post_processors
+from lerobot.processor import bind_relative_anchor
 from lerobot.utils.constants import ACTION, OBS_STATE
 from torchvision.ops.misc import FrozenBatchNorm2d
 
@@ -26,6 +27,7 @@ from lerobot_daiss.policies.phase_act.processor_phase_act import OBS_PHASE
 
 # Short chunks so that most chunks of a 24-frame episode cross a phase boundary.
 TEST = {"chunk_size": 8, "n_action_steps": 4}
+PHASE_INDEX = state_names().index(PHASE_NAME)
 DETERMINISTIC = {**TEST, "use_vae": False, "dropout": 0.0}
 
 
@@ -322,7 +324,8 @@ def test_save_load_round_trip_is_bit_identical(build, dataset_root, tmp_path):
 
 
 def test_select_action_queue_replans_on_phase_change(build, dataset_root):
-    built = build(dataset_root, **TEST)
+    """Absolute actions: the next phase's chunk starts at once."""
+    built = build(dataset_root, **TEST, use_relative_actions=False)
     policy = built.policy
     policy.reset()
     obs = built.observation(1)
@@ -335,6 +338,27 @@ def test_select_action_queue_replans_on_phase_change(build, dataset_root):
     moved[OBS_PHASE] = (obs[OBS_PHASE] + 1) % N_PHASES
     policy.select_action(moved)
     assert len(policy._action_queue) == TEST["n_action_steps"] - 1
+
+
+def test_relative_chunk_plays_out_across_a_phase_change(build, dataset_root):
+    """Relative actions: LeRobot's step keeps the chunk's anchor until the queue runs dry, so
+    a phase change must not start a new chunk on the old anchor; the served absolute actions
+    are those of the chunk as if the phase had not changed."""
+    built = build(dataset_root, **TEST)
+    bind_relative_anchor(built.policy, built.pre)
+    raw = {k: v for k, v in built.dataset[1].items() if k.startswith("observation.")}
+    moved = dict(raw)
+    moved["observation.state"] = raw["observation.state"].clone()
+    moved["observation.state"][:3] += 0.01  # the probe 10 mm on, in the next phase
+    moved["observation.state"][PHASE_INDEX] = (raw["observation.state"][PHASE_INDEX] + 1) % 4
+
+    def served(second):
+        built.policy.reset()
+        built.pre.reset()
+        return [built.post(built.policy.select_action(built.pre(obs))) for obs in (raw, second)]
+
+    steady, switched = served(raw), served(moved)
+    torch.testing.assert_close(switched[1], steady[1])
 
 
 def test_temporal_ensembling_averages_overlapping_chunks(build, dataset_root, monkeypatch):

@@ -514,13 +514,21 @@ class PhaseACTPolicy(PreTrainedPolicy):
 
     @torch.no_grad()
     def select_action(self, batch: dict[str, Tensor], **kwargs) -> Tensor:
-        """One action per call from the queued chunk; a phase change discards the queue."""
+        """One action per call from the queued chunk.
+
+        With absolute actions a phase change discards the queue (the next phase's chunk
+        starts at once). With relative actions the chunk plays out: LeRobot's relative-action
+        step re-anchors only when the queue has run dry, and it ran before this call, so a
+        chunk predicted now would be added to the previous chunk's anchor, off by however
+        far the tools moved since (up to ``n_action_steps`` frames of motion).
+        """
         self.eval()
         history = self._live_history(batch)  # every frame, also while the queue serves
         if self.config.temporal_ensemble_coeff is not None:
             return self.temporal_ensembler.update(self.predict_action_chunk(batch, history=history))
         phase = self._live_phase(batch)
-        if self._action_queue and not torch.equal(phase, self._queue_phase):
+        replan = not self.config.use_relative_actions
+        if replan and self._action_queue and not torch.equal(phase, self._queue_phase):
             self._action_queue.clear()
         if not self._action_queue:
             chunk = self.predict_action_chunk(batch, history=history)
