@@ -377,23 +377,20 @@ class ScriptedClinician:
         follow the phase whoever drove there (a policy under DAgger).
 
         * NEEDLE_ALIGNMENT while scanning: the tracker has accepted this view, so the probe
-          holds it (where it is, at the commanded press depth; the needle line's offset from
-          the measured cross-section) and the needle starts this frame;
+          command stops where it is (the needle line's offset from the cross-section measured
+          now) and the needle starts, after a hesitation maybe (as at every step);
         * NEEDLE_INSERTION while aligning: the insertion starts, along the plan direction.
         """
         phase = view.obs.phase
         if phase >= Phase.NEEDLE_ALIGNMENT and self.step in _SCANNING:
-            self.probe_cmd[:2] = view.probe.position[:2]
             target = view.obs.ultrasound.target
             visible = target.visible and np.isfinite(target.radius)
             self._section_radius = float(target.radius) if visible else self._section_radius
             self._plane_offset = needle_plane_offset(self._section_radius, self.config)
-            self._pause = 0
-            self.step = Step.NEEDLE_ALIGN
+            self._goto(Step.NEEDLE_ALIGN)
         elif phase >= Phase.NEEDLE_INSERTION and self.step in _ALIGNING:
             self._insert_direction = view.obs.plan.direction.copy()
-            self._pause = 0
-            self.step = Step.INSERT
+            self._goto(Step.INSERT)
 
     # -- needle: alignment and insertion --------------------------------------------------
 
