@@ -125,4 +125,21 @@ def test_an_invalid_calibration_cannot_be_made_or_saved(tmp_path):
         BaseToBaseCalibration(**{**good, "fr3_T_panda": np.eye(3)})
     with pytest.raises(ValueError, match="non-finite"):
         BaseToBaseCalibration(**{**good, "fr3_T_panda": np.full((4, 4), np.nan)})
-    assert not (tmp_path / "x.json").exists()
+    # Saved: the per-arm mappings of a valid calibration can still be changed afterwards
+    # (the matrices are read-only, the mapping is not). Saving it over a good file is
+    # refused, and the good file is left as it was: loading it gives the good calibration.
+    path = make_calibration().save(tmp_path / "main.json")
+    saved = path.read_bytes()
+    for bad, reason in (
+        (np.diag([1.0, 1.0, 2.0, 1.0]), "proper rotation"),  # a scaling, not rigid
+        (np.full((4, 4), np.nan), "non-finite"),
+    ):
+        changed = make_calibration()
+        changed.flange_T_camera["needle"] = bad
+        with pytest.raises(ValueError, match=reason) as info:
+            changed.save(path)
+        assert str(path) in str(info.value)
+        assert path.read_bytes() == saved
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["main.json"]  # no temp file
+    loaded = BaseToBaseCalibration.load(path)
+    assert loaded.to_dict() == make_calibration().to_dict() | {"timestamp": loaded.timestamp}

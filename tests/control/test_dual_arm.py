@@ -3,6 +3,7 @@ import pytest
 
 from lerobot_daiss.control import (
     CollisionGate,
+    CommandPathConfig,
     DualArmCommandPipeline,
     TargetQueue,
     WorkspaceLimits,
@@ -25,6 +26,11 @@ def make_pipeline():
         box,
         CollisionGate(TOOL, TOOL, 0.03, 0.01, FR3_T_PANDA),
     )
+
+
+def needle0():
+    """The needle's start pose in `make_pipeline` (Panda base frame)."""
+    return Pose(np.array([0.4, 0.0, 0.2]), DOWN)
 
 
 def settle(pipeline, n=200):
@@ -59,27 +65,30 @@ def test_bad_command_raises_and_the_arms_hold_their_last_targets():
     np.testing.assert_array_equal(result.needle.position, held.needle.position)
 
 
-def test_colliding_interpolation_is_stopped_by_the_gate():
+def test_colliding_interpolation_is_stopped_by_the_gate_and_the_goal_stays_pending():
     pipeline = make_pipeline()
     # The needle is commanded onto the probe (FR3 x = 0.42): the gate stops it short.
-    pipeline.submit(Pose(np.array([0.4, 0.0, 0.2]), DOWN), Pose(np.array([0.58, 0.0, 0.2]), DOWN))
+    goal = Pose(np.array([0.58, 0.0, 0.2]), DOWN)
+    pipeline.submit(Pose(np.array([0.4, 0.0, 0.2]), DOWN), goal)
     blocked = 0
     for _ in range(500):
         result = pipeline.tick()
         assert result.d_min >= pipeline.gate.threshold
+        assert not result.probe_blocked  # the probe is parked
         blocked += result.needle_blocked
-    assert blocked > 0 and pipeline.gate.blocked_count == blocked
-    # Held short of the probe, on its last safe target, until a new command comes.
-    assert result.needle.position[0] == pipeline.needle_queue.goal.position[0]
-    assert np.linalg.norm(result.needle.position - [0.58, 0.0, 0.2]) > 0.01
+    # Held short of the probe, on its last safe target, for as long as the probe stays:
+    # once blocked, the needle retries its goal every tick and is blocked every tick.
+    assert np.linalg.norm(result.needle.position - goal.position) > 0.01
+    assert result.needle_blocked and result.needle_pending and not result.probe_pending
+    assert blocked > 400 and pipeline.gate.blocked_count == blocked
+    assert pipeline.gate.needle_blocked_count == blocked and pipeline.gate.probe_blocked_count == 0
+    np.testing.assert_array_equal(pipeline.needle_queue.goal.position, goal.position)  # kept
 
 
 def test_a_blocked_arm_resumes_from_its_held_pose_and_cannot_jump_through():
     """While the gate holds the needle, its queue must not run ahead: commands that carry
     it across the probe and out the far side are executed as a continuous path from the
     held pose, so every executed pair keeps the clearance."""
-    from lerobot_daiss.control import CommandPathConfig
-
     path = CommandPathConfig(
         max_linear_speed=0.25, max_angular_speed=1.0, workspace_world=((-2, -2, -2), (2, 2, 2))
     )
@@ -98,3 +107,124 @@ def test_a_blocked_arm_resumes_from_its_held_pose_and_cannot_jump_through():
     steps = np.diff([r.needle.position for r in executed], axis=0)
     assert np.linalg.norm(steps, axis=1).max() <= 0.25 / 60 + 1e-9
     assert executed[-1].needle.position[1] < 0.0  # held on its own side of the probe
+
+
+@pytest.mark.parametrize("magnitude", [1e160, 1e200, 1e300])
+def test_a_huge_quaternion_command_is_executed_as_its_rotation(magnitude):
+    """A quaternion of finite but huge magnitude (q·q overflows to inf above ~1e154) is the
+    same rotation as its unit quaternion: queued and executed as that rotation, never as
+    the zero quaternion that q / inf would give."""
+    pipeline = make_pipeline()
+    tilted = quaternion.as_unit_quaternion([0.1, 1.0, 0.05, 0.0])
+    submitted = pipeline.submit(Pose(np.array([0.35, 0.0, 0.2]), magnitude * tilted), needle0())
+    assert quaternion.angle_between(submitted.probe.quat, tilted) < 1e-9
+    result = settle(pipeline, 1000)
+    assert quaternion.angle_between(result.probe.quat, tilted) < 1e-9
+
+
+def test_a_vanishing_quaternion_command_is_refused_and_nothing_moves():
+    pipeline = make_pipeline()
+    held = settle(pipeline)
+    with pytest.raises(ValueError, match=r"probe command\.quat has length 1e-200"):
+        pipeline.submit(Pose(np.array([0.35, 0.0, 0.2]), [1e-200, 0.0, 0.0, 0.0]), needle0())
+    result = settle(pipeline)
+    np.testing.assert_array_equal(result.probe.position, held.probe.position)
+
+
+# -- what happens to a blocked goal ---------------------------------------------------------
+#
+# Both arms vertical (tool z down), the Panda base on the FR3's (fr3_T_panda = I), so every
+# pose below is in the one common frame. Cylinders r = 2 cm, clearance c = 1 cm: the centre
+# segments must stay 2r + c = 5 cm apart. Caps 0.25 m/s at 60 Hz: ≤ 4.2 mm per tick.
+
+GATE_PATH = CommandPathConfig(
+    max_linear_speed=0.25, max_angular_speed=1.0, workspace_world=((-2, -2, -2), (2, 2, 2))
+)
+
+
+def vertical(x, y):
+    return Pose(np.array([x, y, 0.2]), DOWN)
+
+
+def run_to_rest(pipeline, max_ticks=600):
+    """Tick until both queues have settled (at most ``max_ticks``); every tick result."""
+    results = []
+    for _ in range(max_ticks):
+        results.append(pipeline.tick())
+        if pipeline.probe_queue.settled and pipeline.needle_queue.settled:
+            break
+    return results
+
+
+def check_clearance_and_speed(pipeline, results):
+    """Every executed pair ≥ 2r + c apart (clearance ≥ c), recomputed from the poses, and
+    no executed step faster than the cap (a held arm resumes from where it is held)."""
+    r, c = GATE_PATH.collision_radius, GATE_PATH.collision_clearance
+    for result in results:
+        assert pipeline.gate.distance(result.probe, result.needle) - 2 * r >= c - 1e-12
+    for arm in ("probe", "needle"):
+        path = np.array([getattr(result, arm).position for result in results])
+        assert np.linalg.norm(np.diff(path, axis=0), axis=1).max() <= 0.25 / 60 + 1e-12
+
+
+def test_crossing_paths_one_arm_waits_then_both_reach_their_goals():
+    """The probe crosses the needle's path 2 cm from its start while the needle heads 8 cm
+    to the crossing and on: their centres would pass 4.2 cm apart (< 5 cm). The gate holds
+    the needle (the probe has priority) until the probe has passed, then the needle resumes
+    towards the goal it was given, with no new command."""
+    probe_start, probe_goal = vertical(0.5, -0.02), vertical(0.5, 0.25)
+    needle_start, needle_goal = vertical(0.42, 0.0), vertical(0.7, 0.0)
+    pipeline = GATE_PATH.build(probe_start, needle_start, np.eye(4), 60, 15)
+    pipeline.submit(probe_goal, needle_goal)
+    results = run_to_rest(pipeline)
+
+    held = [i for i, result in enumerate(results) if result.needle_blocked]
+    assert held, "the paths were meant to conflict"
+    assert not any(result.probe_blocked for result in results)
+    assert all(results[i].needle_pending for i in held)  # held, its goal kept
+    assert pipeline.gate.needle_blocked_count == len(held) == pipeline.gate.blocked_count
+    check_clearance_and_speed(pipeline, results)
+    for arm, goal in (("probe", probe_goal), ("needle", needle_goal)):
+        np.testing.assert_array_equal(getattr(results[-1], arm).position, goal.position)
+    assert not results[-1].probe_pending and not results[-1].needle_pending
+
+
+def test_one_command_blocked_by_a_parked_arm_completes_once_the_blocker_has_moved():
+    """One command pair: the needle, 6 cm from the parked probe, to the probe's spot; the
+    probe 25 cm away from it. The needle catches up with the receding probe (their centres
+    would pass 4.2 cm apart) and is held; the probe's own motion clears the way and the
+    needle then reaches its goal without another command. (Before, its queue restarted from
+    the held pose and the goal was lost: it stayed about 5 cm short for good.)"""
+    probe_parked, probe_away = vertical(0.5, 0.0), vertical(0.5, -0.25)
+    needle_start, needle_goal = vertical(0.56, 0.0), vertical(0.5, 0.0)
+    pipeline = GATE_PATH.build(probe_parked, needle_start, np.eye(4), 60, 15)
+    pipeline.submit(probe_away, needle_goal)
+    results = run_to_rest(pipeline)
+
+    held = [i for i, result in enumerate(results) if result.needle_blocked]
+    assert held and all(results[i].needle_pending for i in held)
+    assert pipeline.gate.needle_blocked_count == len(held)
+    check_clearance_and_speed(pipeline, results)
+    np.testing.assert_array_equal(results[-1].needle.position, needle_goal.position)
+    np.testing.assert_array_equal(results[-1].probe.position, probe_away.position)
+
+
+def test_arms_sent_through_each_other_both_wait_until_a_new_command_frees_them():
+    """Head-on: each goal lies beyond the other arm. The gate plans no detour: both are
+    held 5 cm apart, saying so every tick, their goals pending; the next command (the probe
+    sent aside) frees both, and the needle then reaches the goal it was first given."""
+    probe_start, needle_start = vertical(0.4, 0.0), vertical(0.6, 0.0)
+    pipeline = GATE_PATH.build(probe_start, needle_start, np.eye(4), 60, 15)
+    needle_goal = vertical(0.35, 0.0)
+    pipeline.submit(vertical(0.65, 0.0), needle_goal)
+    results = [pipeline.tick() for _ in range(120)]
+    last = results[-1]
+    assert last.probe_blocked and last.needle_blocked
+    assert last.probe_pending and last.needle_pending
+    assert pipeline.gate.distance(last.probe, last.needle) >= pipeline.gate.threshold
+    aside = vertical(last.probe.position[0], -0.2)
+    pipeline.submit(aside, needle_goal)
+    results += run_to_rest(pipeline)
+    check_clearance_and_speed(pipeline, results)
+    np.testing.assert_array_equal(results[-1].needle.position, needle_goal.position)
+    np.testing.assert_array_equal(results[-1].probe.position, aside.position)

@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
@@ -120,3 +120,25 @@ def test_bad_target_raises_and_changes_nothing():
     assert queue.goal is before_goal
     out = run(queue, 100)
     np.testing.assert_allclose(out[-1].position, [0.01, 0.0, 0.0], atol=1e-12)
+
+
+magnitudes = st.floats(-300, 300).map(lambda k: 10.0**k)
+"""Every finite decade: a plain norm overflows above ~1e154 (q/inf = a zero quaternion)."""
+
+
+@given(quats, magnitudes)
+def test_a_target_quaternion_of_any_finite_magnitude_is_reached_or_refused(q, magnitude):
+    queue = TargetQueue(Pose(np.zeros(3), IDENTITY), DT, CMD)
+    unit = q / np.linalg.norm(q)
+    target = Pose(np.array([0.01, 0.0, 0.0]), magnitude * q)
+    if magnitude * np.linalg.norm(q) < 0.5e-9:  # below MIN_NORM (1e-9) with margin
+        with pytest.raises(ValueError, match=r"target\.quat has length"):
+            queue.push(target)
+        assert queue.goal is queue.current  # nothing queued
+        return
+    assume(magnitude * np.linalg.norm(q) > 2e-9)
+    queue.push(target)
+    assert quaternion.angle_between(queue.goal.quat, unit) < 1e-7
+    run(queue, 4000)
+    assert quaternion.angle_between(queue.current.quat, unit) < 1e-7
+    np.testing.assert_allclose(np.linalg.norm(queue.current.quat), 1.0, atol=1e-12)

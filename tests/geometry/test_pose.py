@@ -39,3 +39,19 @@ def test_in_frame_composes_like_the_transforms(seed):
     back = seen.in_frame(invert_transform(a_T_b))
     np.testing.assert_allclose(back.position, pose.position, atol=1e-12)
     assert quaternion.angle_between(back.quat, pose.quat) < 1e-7
+
+
+@pytest.mark.parametrize("magnitude", [1e-5, 1e100, 1e200, 1e300])
+def test_checked_and_from_vector_normalise_any_finite_magnitude(magnitude):
+    q = quaternion.as_unit_quaternion([0.3, -0.5, 0.1, 0.8])
+    for pose in (
+        Pose.checked([0.1, 0.2, 0.3], magnitude * q),
+        Pose.from_vector([0.1, 0.2, 0.3, *(magnitude * q)]),
+    ):
+        np.testing.assert_allclose(pose.quat, q, atol=1e-15)
+
+
+@pytest.mark.parametrize("magnitude", [0.0, 1e-200, 1e-12])
+def test_checked_refuses_a_quaternion_too_short_for_an_orientation(magnitude):
+    with pytest.raises(ValueError, match=r"probe\.quat has (zero )?length"):
+        Pose.checked([0.1, 0.2, 0.3], magnitude * np.array([0.3, -0.5, 0.1, 0.8]), "probe")

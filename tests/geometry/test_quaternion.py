@@ -1,6 +1,6 @@
 import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.spatial.transform import Rotation
@@ -79,3 +79,41 @@ def test_bad_quaternions_raise_naming_the_value(q, message):
     with pytest.raises(ValueError, match=message) as err:
         quaternion.as_unit_quaternion(q, name="probe.quat")
     assert "probe.quat" in str(err.value)
+
+
+# -- any finite magnitude -----------------------------------------------------------------
+
+unit_quats = raw_quats.map(quaternion.as_unit_quaternion)
+magnitudes = st.floats(-300, 300).map(lambda k: 10.0**k)
+"""Every decade of float64's finite range: q·q overflows above ~1e154 and underflows
+below ~1e-154, so a plain norm turns 1e200 into inf (and q/inf into a zero quaternion)."""
+
+
+@given(unit_quats, magnitudes, st.booleans())
+def test_any_finite_magnitude_normalises_exactly_or_is_refused(q, magnitude, stacked):
+    scaled = q * magnitude
+    assume(abs(magnitude / quaternion.MIN_NORM - 1.0) > 1e-6)  # not on the threshold itself
+    if stacked:  # the (..., 4) branch
+        scaled = np.stack([scaled, q])
+    if magnitude > quaternion.MIN_NORM:
+        out = quaternion.as_unit_quaternion(scaled)
+        np.testing.assert_allclose(out if not stacked else out[0], q, atol=1e-15)
+        np.testing.assert_allclose(np.linalg.norm(out, axis=-1), 1.0, atol=1e-15)
+    else:
+        with pytest.raises(ValueError, match=r"q\.test has length .* below") as err:
+            quaternion.as_unit_quaternion(scaled, name="q.test")
+        assert f"{magnitude:.3g}" in str(err.value)  # says how short it is
+
+
+@pytest.mark.parametrize(
+    ("q", "expected"),
+    [
+        ([1e308, 1e308, 1e308, 1e308], [0.5, 0.5, 0.5, 0.5]),  # ‖q‖ itself overflows
+        ([-1e200, 0.0, 0.0, 1e200], [-np.sqrt(0.5), 0.0, 0.0, np.sqrt(0.5)]),
+        ([1e200, 1.0, 0.0, 0.0], [1.0, 1e-200, 0.0, 0.0]),  # mixed magnitudes
+        ([0.0, 3e-9, 4e-9, 0.0], [0.0, 0.6, 0.8, 0.0]),  # just above MIN_NORM
+    ],
+)
+def test_extreme_components_give_the_right_direction(q, expected):
+    np.testing.assert_allclose(quaternion.as_unit_quaternion(q), expected, rtol=1e-15)
+    np.testing.assert_allclose(quaternion.as_unit_quaternion([q])[0], expected, rtol=1e-15)

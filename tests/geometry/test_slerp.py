@@ -1,4 +1,5 @@
 import numpy as np
+import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
@@ -78,3 +79,40 @@ def test_an_array_of_alphas_gives_one_quaternion_each_in_its_shape():
     assert out.shape == (2, 2, 4)
     np.testing.assert_array_equal(out[1, 0], slerp(q0, q1, 0.5))
     np.testing.assert_allclose(out[0, 1], [np.cos(np.pi / 8), 0.0, 0.0, np.sin(np.pi / 8)])
+
+
+scales = st.tuples(st.floats(-8, 300), st.booleans()).map(lambda ks: (-1) ** ks[1] * 10.0 ** ks[0])
+"""Any finite magnitude from 1e-8 (above `quaternion.MIN_NORM`) up, either sign (−q is the
+same rotation as q)."""
+
+
+@given(unit_quats, unit_quats, scales, scales)
+def test_scaled_inputs_give_the_same_arc(q0, q1, k0, k1):
+    """slerp normalises its inputs: a scaled quaternion is the same rotation, so the same
+    arc (the angle of the unnormalised dot product would be wrong)."""
+    assume(abs(float(q0 @ q1)) > 1e-6)  # the hemisphere is decided (see above)
+    expected = slerp(q0, q1, ALPHAS)
+    out = slerp(k0 * q0, k1 * q1, ALPHAS)
+    np.testing.assert_allclose(quaternion.angle_between(out, expected), 0.0, atol=1e-6)
+    np.testing.assert_allclose(np.linalg.norm(out, axis=-1), 1.0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("argument", "value", "message"),
+    [
+        ("q_prev", [0.0, 0.0, 0.0, 0.0], "zero length"),
+        ("q_target", [0.0, 0.0, 0.0, 0.0], "zero length"),
+        ("q_prev", [np.nan, 1.0, 0.0, 0.0], "non-finite"),
+        ("q_target", [1.0, np.inf, 0.0, 0.0], "non-finite"),
+        ("q_target", [1.0, 0.0, 0.0], "4 components"),
+        ("q_prev", [[1.0, 0.0, 0.0, 0.0]], r"shape \(4,\)"),
+        ("alpha", np.nan, "finite"),
+        ("alpha", [0.0, np.inf], "finite"),
+    ],
+)
+def test_bad_inputs_raise_naming_the_argument(argument, value, message):
+    inputs = {"q_prev": [1.0, 0.0, 0.0, 0.0], "q_target": [0.0, 0.0, 0.0, 1.0], "alpha": 0.5}
+    inputs[argument] = value
+    with pytest.raises(ValueError, match=message) as err:
+        slerp(**inputs)
+    assert str(err.value).startswith(argument)

@@ -7,6 +7,7 @@ from lerobot_daiss.control.dual_arm import (
     CommandPathConfig,
     DualArmCommandPipeline,
     SubmitResult,
+    TickResult,
 )
 from lerobot_daiss.control.limits import (
     FR3_CARTESIAN_LIMITS,
@@ -30,6 +31,7 @@ __all__ = [
     "ReferenceMapping",
     "SubmitResult",
     "TargetQueue",
+    "TickResult",
     "UnsafeStartError",
     "WorkspaceLimits",
 ]

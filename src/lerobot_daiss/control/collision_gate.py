@@ -7,7 +7,12 @@ FR3 base frame), are at least ``2r + c`` apart (``c``: clearance).
 
 When the commanded pair is unsafe, the arm whose command violates holds: the gate tries
 (new probe, new needle), then (new probe, held needle), then (held probe, new needle),
-and otherwise holds both. Every pair it returns is safe.
+and otherwise holds both. Every pair it returns is safe: its centre segments are at least
+``2r + c`` apart, by `segment_distance`, which never over-estimates beyond rounding.
+
+The gate filters one pair per control tick and keeps no goals. What happens to a held
+arm's goal is the command pipeline's decision (`DualArmCommandPipeline.tick`): it is kept,
+and the arm resumes toward it once the path is clear.
 """
 
 from __future__ import annotations
@@ -30,7 +35,9 @@ class GateResult(NamedTuple):
     d_min: float
     """Centre-segment distance (m) of the executed pair."""
     probe_blocked: bool
+    """The probe is held on its last safe target instead of the commanded one."""
     needle_blocked: bool
+    """The needle is held on its last safe target instead of the commanded one."""
 
 
 class UnsafeStartError(ValueError):
@@ -65,7 +72,11 @@ class CollisionGate:
         self._held_points: tuple[np.ndarray, np.ndarray] | None = None
         self._held_distance = float("nan")
         self.blocked_count = 0
-        """Commands (pairs) in which at least one arm was blocked."""
+        """Filtered pairs (control ticks, in the pipeline) in which at least one arm was held."""
+        self.probe_blocked_count = 0
+        """Filtered pairs in which the probe was held."""
+        self.needle_blocked_count = 0
+        """Filtered pairs in which the needle was held."""
 
     def segments(self, probe: Pose, needle: Pose) -> tuple[np.ndarray, np.ndarray]:
         """Both centre segments ``(2, 3)`` in the FR3 base frame."""
@@ -110,9 +121,13 @@ class CollisionGate:
                 break
         else:
             self.blocked_count += 1
+            self.probe_blocked_count += 1
+            self.needle_blocked_count += 1
             return GateResult(held_probe, held_needle, self._held_distance, True, True)
         if not (probe_ok and needle_ok):
             self.blocked_count += 1
+            self.probe_blocked_count += not probe_ok
+            self.needle_blocked_count += not needle_ok
         executed = (probe if probe_ok else held_probe, needle if needle_ok else held_needle)
         self._held = executed
         self._held_points = (

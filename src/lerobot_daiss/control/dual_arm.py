@@ -1,9 +1,23 @@
 """Both arms' command path: workspace clamp and target queue per arm, one collision gate.
 
 `submit` takes commands at the command rate (teleoperation or policy); `tick` runs at the
-control rate and returns the pair the arms execute. A rejected command (NaN, zero
-quaternion, wrong shape) raises ValueError and changes nothing: the arms keep heading to,
-then hold, their last accepted targets.
+control rate and returns the pair the arms execute. A rejected command (NaN/inf, a zero or
+too short quaternion, wrong shape) raises ValueError and changes nothing: the arms keep
+heading to, then hold, their last accepted targets.
+
+A goal the collision gate blocks is kept, not dropped. While the gate holds an arm on its
+last safe target, the arm's queue keeps its goal and restarts its segment from the held
+pose every tick, so the arm resumes toward the goal as soon as its next step is safe,
+without a new command, and never jumps (it moves on from where it was held, within the
+speed caps). A new command replaces the goal, as always. Why: whoever commands a pose, a
+clinician or a policy, expects it to be reached once it is safe to; dropping the goal
+would leave the arm silently short until a new command, which never comes when a policy
+sends one goal and waits, or while the Robot holds. Each `TickResult` says which arm is held
+this tick (``*_blocked``) and whose goal is still to be reached (``*_pending``); the gate
+counts the held ticks (``blocked_count``, ``probe_blocked_count``,
+``needle_blocked_count``). The gate plans no detour: arms whose straight paths block each
+other (sent through each other) both wait, flagged every tick, until a new command moves
+one of them.
 """
 
 from __future__ import annotations
@@ -13,7 +27,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lerobot_daiss.control.collision_gate import CollisionGate, GateResult
+from lerobot_daiss.control.collision_gate import CollisionGate
 from lerobot_daiss.control.limits import FR3_CARTESIAN_LIMITS, PANDA_CARTESIAN_LIMITS
 from lerobot_daiss.control.target_queue import TargetQueue
 from lerobot_daiss.control.workspace import WorkspaceLimits
@@ -28,6 +42,26 @@ class SubmitResult(NamedTuple):
     """The needle target queued (after clamping), Panda base frame."""
     probe_clamped: bool
     needle_clamped: bool
+
+
+class TickResult(NamedTuple):
+    """What the arms execute in one control period (`DualArmCommandPipeline.tick`)."""
+
+    probe: Pose
+    """Probe tool-tip target to execute (FR3 base frame)."""
+    needle: Pose
+    """Needle tool-tip target to execute (Panda base frame)."""
+    d_min: float
+    """Centre-segment distance (m) of the executed pair, ≥ 2r + c."""
+    probe_blocked: bool
+    """The gate holds the probe on its last safe target this tick; its goal is kept."""
+    needle_blocked: bool
+    """The gate holds the needle on its last safe target this tick; its goal is kept."""
+    probe_pending: bool
+    """The probe has not reached its goal (``probe_queue.goal``) yet: it is on its way, or
+    held and will resume."""
+    needle_pending: bool
+    """The needle has not reached its goal (``needle_queue.goal``) yet."""
 
 
 class DualArmCommandPipeline:
@@ -70,19 +104,20 @@ class DualArmCommandPipeline:
         self.clamped_commands += probe_clamped + needle_clamped
         return SubmitResult(probe, needle, probe_clamped, needle_clamped)
 
-    def tick(self) -> GateResult:
+    def tick(self) -> TickResult:
         """One control period: interpolate both arms, then gate the pair.
 
-        A blocked arm's queue restarts from the pose it holds, so it resumes from where it
-        is: executed targets move continuously (at most the speed cap per tick) and cannot
-        jump through the other arm once the two queued poses have passed each other.
+        A blocked arm's queue keeps its goal and restarts its segment from the pose it holds
+        (module docstring), so it resumes from where it is: executed targets move
+        continuously (at most the speed cap per tick) and cannot jump through the other arm.
         """
-        result = self.gate.filter(self.probe_queue.step(), self.needle_queue.step())
+        probe_queue, needle_queue = self.probe_queue, self.needle_queue
+        result = self.gate.filter(probe_queue.step(), needle_queue.step())
         if result.probe_blocked:
-            self.probe_queue.reset(result.probe)
+            probe_queue.resume_from(result.probe)
         if result.needle_blocked:
-            self.needle_queue.reset(result.needle)
-        return result
+            needle_queue.resume_from(result.needle)
+        return TickResult(*result, not probe_queue.settled, not needle_queue.settled)
 
 
 @dataclass

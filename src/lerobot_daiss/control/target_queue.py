@@ -75,6 +75,13 @@ class TargetQueue:
         NaN/inf or zero-length target, which then changes nothing."""
         self.push_validated(Pose.checked(*target, name="target"))
 
+    def resume_from(self, pose: Pose) -> None:
+        """Head for the same goal again, from ``pose`` (a validated pose: where the collision
+        gate holds the arm). The segment restarts there, so the emitted poses stay
+        continuous and within the caps; the goal is kept."""
+        self._current = pose
+        self.push_validated(self._goal)
+
     def push_validated(self, target: Pose) -> None:
         """`push` for a target already passed through `Pose.checked`."""
         start = self._current

@@ -12,29 +12,58 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 MIN_NORM = 1e-9
-"""A quaternion shorter than this has no direction: rejected rather than normalised."""
+"""A quaternion shorter than this has no reliable direction: rejected rather than normalised."""
+_MIN_SQUARED = MIN_NORM * MIN_NORM
 
 
 def as_unit_quaternion(q, name: str = "quaternion") -> np.ndarray:
     """``q`` as a float array of unit quaternions; raises ValueError naming a bad value.
 
-    Non-unit quaternions are normalised (a policy's output rarely has norm exactly 1);
-    NaN/inf entries, zero length and a wrong last dimension are errors.
+    Non-unit quaternions are normalised (a policy's output rarely has norm exactly 1), at
+    any finite magnitude: when ``q·q`` overflows (components above ~1e154, where a plain
+    norm gives ``inf`` and ``q / inf`` a zero quaternion) or is below ``MIN_NORM²`` (where
+    it may have underflowed), ``q`` is divided by its largest ``|component|`` before the
+    norm is taken. NaN/inf entries, a length below `MIN_NORM` (zero included) and a wrong
+    last dimension are errors.
     """
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (4,):
         raise ValueError(f"{name} must have 4 components (qw, qx, qy, qz), got shape {q.shape}")
     if not np.isfinite(q).all():
         raise ValueError(f"{name} has non-finite components: {q}")
-    if q.ndim == 1:  # the control loop's case
-        norm = math.sqrt(float(q @ q))
-        if norm < MIN_NORM:
-            raise ValueError(f"{name} has zero length and no orientation: {q}")
-        return q / norm
-    norm = np.sqrt(np.einsum("...i,...i->...", q, q))[..., None]
-    if (norm < MIN_NORM).any():
-        raise ValueError(f"{name} has zero length and no orientation: {q}")
-    return q / norm
+    if q.ndim == 1:  # the control loop's case: plain floats
+        w, x, y, z = q.tolist()
+        squared = w * w + x * x + y * y + z * z
+        if _MIN_SQUARED <= squared < math.inf:
+            return q / math.sqrt(squared)
+        largest = max(abs(w), abs(x), abs(y), abs(z))
+        if largest == 0.0:
+            raise _too_short(name, q, 0.0)
+        w, x, y, z = w / largest, x / largest, y / largest, z / largest
+        scaled_norm = math.sqrt(w * w + x * x + y * y + z * z)  # in [1, 2]
+        if largest < MIN_NORM / scaled_norm:  # ‖q‖ < MIN_NORM, without overflowing
+            raise _too_short(name, q, largest * scaled_norm)
+        return np.array((w, x, y, z)) / scaled_norm
+    squared = np.einsum("...i,...i->...", q, q)[..., None]
+    if ((squared >= _MIN_SQUARED) & (squared < math.inf)).all():
+        return q / np.sqrt(squared)
+    largest = np.abs(q).max(axis=-1, keepdims=True)
+    scaled = q / np.where(largest > 0.0, largest, 1.0)
+    scaled_norm = np.sqrt(np.einsum("...i,...i->...", scaled, scaled))[..., None]
+    # ‖q‖ = largest · scaled_norm < MIN_NORM, without overflowing (scaled_norm is 0 or ≥ 1)
+    too_short = largest < MIN_NORM / np.maximum(scaled_norm, 1.0)
+    if too_short.any():
+        raise _too_short(name, q, float((largest * scaled_norm)[too_short].min()))
+    return scaled / scaled_norm
+
+
+def _too_short(name: str, q: np.ndarray, norm: float) -> ValueError:
+    if norm == 0.0:
+        return ValueError(f"{name} has zero length and no orientation: {q}")
+    return ValueError(
+        f"{name} has length {norm:.3g}, below {MIN_NORM:g}: too short to give an orientation "
+        f"(send a unit quaternion): {q}"
+    )
 
 
 def multiply(q1, q2) -> np.ndarray:

@@ -1,8 +1,9 @@
 """Spherical linear interpolation of unit quaternions (paper eq. 2), hemisphere-safe.
 
 `SlerpArc` is the one definition: the arc is set up once (hemisphere, angle) and then
-evaluated at any α with plain floats, as the 1 kHz target queue needs; `slerp` is the
-one-call form.
+evaluated at any α with plain floats, as the 1 kHz target queue needs; it takes unit
+quaternions as given (the queue's come through `Pose.checked`). `slerp` is the one-call
+form, and validates and normalises what it is given.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import math
 
 import numpy as np
 
-from lerobot_daiss.geometry.quaternion import same_hemisphere
+from lerobot_daiss.geometry.quaternion import as_unit_quaternion, same_hemisphere
 
 _LINEAR_BELOW = 1e-6
 """Below this sin θ (θ the arc between the inputs), normalised LERP equals SLERP to 1e-12."""
@@ -48,10 +49,24 @@ class SlerpArc:
 
 
 def slerp(q_prev, q_target, alpha) -> np.ndarray:
-    """SLERP from ``q_prev`` to ``q_target`` (unit quaternions ``(4,)``) at ``alpha``: a
-    scalar gives ``(4,)``, an array of shape ``S`` gives ``S + (4,)`` (see `SlerpArc`)."""
-    arc = SlerpArc(q_prev, q_target)
+    """SLERP from ``q_prev`` to ``q_target`` (quaternions ``(4,)``, any non-zero finite
+    magnitude: they are normalised) at ``alpha``: a scalar gives ``(4,)``, an array of
+    shape ``S`` gives ``S + (4,)`` (see `SlerpArc`). Raises ValueError naming the argument
+    for a wrong shape, a NaN/inf entry or a quaternion too short to have a direction."""
+    q_prev, q_target = (
+        _checked_quaternion(q, name) for q, name in ((q_prev, "q_prev"), (q_target, "q_target"))
+    )
     alpha = np.asarray(alpha, dtype=float)
+    if not np.isfinite(alpha).all():
+        raise ValueError(f"alpha must be finite, got {alpha}")
+    arc = SlerpArc(q_prev, q_target)
     if alpha.ndim == 0:
         return arc.at(float(alpha))
     return np.stack([arc.at(a) for a in alpha.ravel().tolist()]).reshape(*alpha.shape, 4)
+
+
+def _checked_quaternion(q, name: str) -> np.ndarray:
+    q = np.asarray(q, dtype=float)
+    if q.ndim != 1:
+        raise ValueError(f"{name} must be one quaternion, shape (4,), got shape {q.shape}")
+    return as_unit_quaternion(q, name)

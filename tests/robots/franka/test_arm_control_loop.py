@@ -80,11 +80,19 @@ class FakeArm:
     """An ArmDriver stand-in whose tip jumps to each command; ``failure``, once set, is raised
     by the next command (an ArmConnectionError disconnects it, as a driver does)."""
 
-    def __init__(self, name: str, tool_tip: Pose, command_time: float = 0.0):
+    def __init__(
+        self,
+        name: str,
+        tool_tip: Pose,
+        command_time: float = 0.0,
+        slow_commands: frozenset[int] | None = None,
+    ):
         self.name = name
         self.tool_tip = tool_tip
         self.command_time = command_time
-        """s each command takes."""
+        """s each command takes (each of ``slow_commands``, if given)."""
+        self.slow_commands = slow_commands
+        """Indices of the commands that take ``command_time``; None: every command."""
         self.is_connected = True
         self.commands: list[Pose] = []
         self.commands_at_stop: list[int] = []
@@ -99,7 +107,8 @@ class FakeArm:
         if self.failure is not None:
             self.is_connected = not isinstance(self.failure, ArmConnectionError)
             raise self.failure
-        time.sleep(self.command_time)
+        if self.slow_commands is None or len(self.commands) in self.slow_commands:
+            time.sleep(self.command_time)
         self.commands.append(pose)
         self.tool_tip = pose
 
@@ -129,7 +138,7 @@ def test_start_holds_each_arms_measured_pose(fakes):
             np.testing.assert_allclose(command.position, measured.position, atol=1e-12)
             assert quaternion.angle_between(command.quat, measured.quat) < 1e-9
     assert loop.is_running and loop.error is None
-    assert loop.ticks >= 5 and 0 <= loop.late_ticks <= loop.ticks
+    assert loop.ticks >= 5  # late ticks: test_late_ticks_are_exactly_the_overrunning_ones
     np.testing.assert_allclose(loop.last_result.probe.position, PROBE_MEASURED.position)
 
 
@@ -298,21 +307,29 @@ def test_an_unsafe_measured_pair_does_not_start():
     assert not loop.is_running
 
 
+@pytest.mark.parametrize(
+    "slow", [None, frozenset({3, 7, 8, 20})], ids=["every tick", "ticks 3, 7, 8 and 20"]
+)
 @pytest.mark.timeout(30)
-def test_overrunning_ticks_count_as_late():
-    """Each fake command takes 1.5 periods: every tick ends after the next should begin."""
-    rate = 100.0
-    slow = 1.5 / rate
+def test_late_ticks_are_exactly_the_overrunning_ones(slow):
+    """A tick counts as late when it ends (tick and both commands) after the next period
+    has begun. The fake probe's slow commands take 1.5 periods, so each tick that sends
+    one is late. Every other tick takes well under a millisecond of the 50 ms period, and
+    after a late tick the schedule restarts from its end, so the next tick has a whole
+    period again and is on time, even right after a late one (ticks 7 and 8). Hence the
+    late count equals the number of slow commands among those sent: one more would mean
+    the loop rushes through missed periods, one fewer that it missed an overrun."""
+    rate = 20.0
+    probe = FakeArm("probe_arm", PROBE_MEASURED, command_time=1.5 / rate, slow_commands=slow)
     loop = DualArmControlLoop(
-        make_pipeline(rate),
-        FakeArm("probe_arm", PROBE_MEASURED, command_time=slow),
-        FakeArm("needle_arm", NEEDLE_MEASURED),
-        rate=rate,
+        make_pipeline(rate), probe, FakeArm("needle_arm", NEEDLE_MEASURED), rate=rate
     )
     loop.start()
-    assert wait_for(lambda: loop.ticks >= 10)
+    assert wait_for(lambda: loop.ticks >= 25, timeout=10.0)
     loop.stop()
-    assert loop.late_ticks == loop.ticks
+    sent = len(probe.commands)
+    assert loop.ticks == sent  # a stop ends the loop between ticks
+    assert loop.late_ticks == (sent if slow is None else sum(i < sent for i in slow))
 
 
 @pytest.fixture

@@ -18,6 +18,7 @@ from lerobot_daiss.control.calibration import BaseToBaseCalibration
 from lerobot_daiss.geometry import make_transform, quaternion
 from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
 from lerobot_daiss.robots.daiss_follower import DaissFollower
+from lerobot_daiss.robots.franka.arm_driver import ArmConnectionError
 from lerobot_daiss.robots.franka.config_arm_driver import FrankaArmConfig
 from lerobot_daiss.robots.franka.config_franka_follower_backend import FrankaFollowerConfig
 
@@ -94,14 +95,33 @@ def test_a_killed_arm_server_disconnects_the_robot_and_commands_are_refused(robo
     obs = follower.get_observation()
     action = {n: obs[n] for n in features.action_names()}
     probe_server.kill()
+    # Until the control loop notices the lost link (libfranka's timeout, within 2 s), an
+    # action is queued as usual. The probe driver then drops its connection (so the robot
+    # reports is_connected False, and send_action raises DeviceNotConnectedError) just
+    # before the loop records the ArmConnectionError that every submit raises again. So a
+    # call meets, in this order: "queued", at most in a narrow race "loop error" (it passed
+    # the connection check just before the drop, and reached submit after the record), then
+    # "disconnected". Any other exception, or another order, fails the test.
+    order = ("queued", "loop error", "disconnected")
+    outcomes = []
     deadline = time.monotonic() + 3.0
-    while follower.is_connected and time.monotonic() < deadline:
+    while time.monotonic() < deadline:
         try:
             follower.send_action(action)
-        except Exception:
-            pass
+            outcomes.append("queued")
+        except ArmConnectionError as exc:
+            assert exc.arm == "probe_arm" and "arm control loop stopped" in str(exc)
+            assert exc.__cause__ is follower.backend.loop.error
+            outcomes.append("loop error")
+        except DeviceNotConnectedError:
+            outcomes.append("disconnected")
+            break
         time.sleep(0.05)
+    assert outcomes[-1] == "disconnected", outcomes
+    assert outcomes == sorted(outcomes, key=order.index), outcomes
     assert not follower.is_connected
+    loop_error = follower.backend.loop.error
+    assert isinstance(loop_error, ArmConnectionError) and loop_error.arm == "probe_arm"
     with pytest.raises(DeviceNotConnectedError):
         follower.send_action(action)
     with pytest.raises(DeviceNotConnectedError):

@@ -185,10 +185,20 @@ class BaseToBaseCalibration:
 
     def save(self, path: str | os.PathLike) -> Path:
         """Write the calibration as JSON to ``path`` (parent directories are created; the
-        file is replaced atomically). Returns the path."""
+        file is replaced atomically). Returns the path.
+
+        What is written is validated first, as `load` would (the per-arm mappings can be
+        changed after construction): ValueError naming the file, and nothing written, if
+        it would not load.
+        """
         path = Path(path)
+        data = self.to_dict()
+        try:
+            type(self).from_dict(data)
+        except ValueError as exc:
+            raise ValueError(f"calibration not saved to {path}: {exc}") from None
         path.parent.mkdir(parents=True, exist_ok=True)
-        text = json.dumps(self.to_dict(), indent=2, allow_nan=False) + "\n"
+        text = json.dumps(data, indent=2, allow_nan=False) + "\n"
         tmp = path.with_name(f".{path.name}.tmp")
         tmp.write_text(text, encoding="utf-8")
         os.replace(tmp, path)
