@@ -66,8 +66,8 @@ def test_bad_actions_hold_the_arms_and_say_so(follower):
         [hold[n] for n in ("probe.x", "probe.y", "probe.z")],
         atol=5e-4,
     )
-    with pytest.raises(ValueError, match=r"missing \['needle\.qz'\]"):
-        follower.send_action({k: v for k, v in hold.items() if k != "needle.qz"})
+    follower.send_action({k: v for k, v in hold.items() if k != "needle.qz"})
+    assert follower.rejected_actions == 2  # a missing key is refused like a NaN: arms hold
 
 
 def test_far_target_is_clamped_and_the_clamped_target_is_returned(follower):

@@ -8,9 +8,14 @@ maps them to ``observation.images.<camera>`` and ``observation.state``):
 * ``agent_pos``: the ``observation.state`` vector of `lerobot_daiss.features`.
 
 Action: the 14 tool-tip targets (``probe.*`` in the FR3 base frame, ``needle.*`` in the
-Panda base frame; metres, scalar-first quaternions). A wrong action shape raises
-ValueError; an action with NaN/inf or a zero quaternion is rejected and the arms hold
-their last accepted targets (``info["action_rejected"]``).
+Panda base frame; metres, scalar-first quaternions): an integer or floating array, or a list
+or tuple of 14 real numbers (`control.action_validation.action_from_array`). A wrong shape
+raises ValueError before anything runs. Any other dtype or element (strings, numeric ones
+included; bools; None; objects; NaN/inf), or a quaternion too short to normalise, is
+rejected: the step runs with the arms holding their last accepted targets,
+``info["action_rejected"]`` says so, ``actions_rejected`` counts it and the log names the
+problem (the first of each kind, then every `action_validation.LOG_EVERY`-th). A huge
+finite position is clamped to the workspace box (``commands_clamped``), not rejected.
 
 Success (``info["is_success"]``, the reward): the needle tip inside the lesion (ground
 truth) and at rest there for ``REST_STEPS`` frames in a row (each frame's tip motion at most
@@ -33,8 +38,8 @@ its way elsewhere is no success and the targeting error is that of the needle at
   visible in the image (0 before insertion);
 * ``commands_blocked``: control ticks (``--env.sim.control_rate_hz``) at which the
   collision gate held at least one arm; ``commands_clamped``: arm commands the workspace
-  box saturated (each arm counted); ``actions_rejected``: actions refused (NaN, inf, zero
-  quaternion); ``collisions``: policy steps that ended with the arms in contact;
+  box saturated (each arm counted); ``actions_rejected``: actions refused (see Action);
+  ``collisions``: policy steps that ended with the arms in contact;
 * ``success``: 1 once ``is_success`` has been true at any step of the episode (sticky,
   as LeRobot scores an episode: ``any`` over its steps), else 0;
 * ``failure_code``: a `FailureReason` if the episode ended now: 0 success, else 1 arm
@@ -52,6 +57,7 @@ stays PROBE_POSITIONING and the plan stays at the pre-operative prior.
 
 from __future__ import annotations
 
+import logging
 from enum import IntEnum
 from typing import ClassVar
 
@@ -60,9 +66,20 @@ import numpy as np
 from gymnasium import spaces
 
 from lerobot_daiss import features
+from lerobot_daiss.control.action_validation import (
+    RejectedAction,
+    RejectionLog,
+    action_from_array,
+)
 from lerobot_daiss.phases import Phase
 from lerobot_daiss.sim.config_simulation import SimulationConfig, check_seed
 from lerobot_daiss.sim.simulation import DaissSimulation, Observation
+
+logger = logging.getLogger(__name__)
+
+HOLD_ACTION = np.full(len(features.action_names()), np.nan)
+"""No new targets: the simulation rejects it and the arms keep heading to, then hold, their
+last accepted targets (the simulation's own hold, as the Robot's sim backend uses it)."""
 
 REST_STEPS = 15
 """Frames (1 s at 15 Hz, the scripted clinician's final hold) the tip must rest in the lesion."""
@@ -153,6 +170,7 @@ class NeedleInsertionEnv(gym.Env):
         self.action_space = spaces.Box(-np.inf, np.inf, (len(features.action_names()),), np.float32)
         self._last: Observation | None = None
         self._seed: int | None = None
+        self._rejections = RejectionLog(logger, "NeedleInsertionEnv.step")
 
     @property
     def last_observation(self) -> Observation | None:
@@ -189,7 +207,7 @@ class NeedleInsertionEnv(gym.Env):
     def step(self, action):
         if self._last is None:
             raise RuntimeError("call reset() before step()")
-        accepted = self.sim.apply_action(action)
+        accepted = self._apply(action)
         self._last = obs = self.sim.observe()
         self._steps += 1
         self._rejected += not accepted
@@ -221,6 +239,18 @@ class NeedleInsertionEnv(gym.Env):
         self.sim.scene.close()
 
     # helpers ----------------------------------------------------------------------------
+
+    def _apply(self, action) -> bool:
+        """Run one policy period toward ``action``; False if it is rejected (logged), the
+        arms then holding their last accepted targets. A wrong shape raises ValueError
+        before anything runs."""
+        try:
+            vector = action_from_array(action)
+        except RejectedAction as exc:
+            self._rejections.reject(exc)
+            self.sim.apply_action(HOLD_ACTION)
+            return False
+        return self.sim.apply_action(vector)
 
     def _observation(self, obs: Observation) -> dict:
         return {"pixels": dict(obs.images), "agent_pos": obs.state}

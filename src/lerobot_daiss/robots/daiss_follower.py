@@ -8,10 +8,11 @@
 * Calibration: the hand-eye + base-to-base chain giving ``fr3_T_panda``, saved as
   ``<calibration_dir>/<id>.json`` and reloaded on connect.
 
-A rejected action (NaN, inf, zero quaternion) is logged and not executed: the arms hold
-their last accepted targets, and the returned action says so. `hold` (LeRobot's command-hold
-opt-in, used by ``lerobot-rollout`` while the policy has no action) is the same safety hold
-without a command.
+A rejected action (any value that is not one real number, NaN, inf, a zero quaternion, a
+missing or unknown key: `control.action_validation`) is counted in ``rejected_actions``,
+logged (rate-limited) and not executed: the arms hold their last accepted targets, and the
+returned action says so. `hold` (LeRobot's command-hold opt-in, used by ``lerobot-rollout``
+while the policy has no action) is the same safety hold without a command.
 """
 
 from __future__ import annotations
@@ -25,6 +26,11 @@ from lerobot.robots.robot import Robot
 from lerobot.utils.decorators import check_if_already_connected, check_if_not_connected
 
 from lerobot_daiss import features
+from lerobot_daiss.control.action_validation import (
+    RejectedAction,
+    RejectionLog,
+    action_from_mapping,
+)
 from lerobot_daiss.control.calibration import BaseToBaseCalibration
 from lerobot_daiss.geometry import Pose
 from lerobot_daiss.robots import follower_link
@@ -63,10 +69,15 @@ class DaissFollower(Robot):
         super().__init__(config)  # loads an existing calibration file
         self.config = config
         self.backend = make_follower_backend(config)
-        self.rejected_actions = 0
+        self._rejections = RejectionLog(logger, f"{self} send_action")
         self._holding = False
         self.live_view = None
         """`viz.live_view.LiveView` while connected with ``config.live_view``."""
+
+    @property
+    def rejected_actions(self) -> int:
+        """Actions `send_action` refused since the Robot was made (the arms held instead)."""
+        return self._rejections.count
 
     # -- features --------------------------------------------------------------------------
 
@@ -155,24 +166,42 @@ class DaissFollower(Robot):
 
     @check_if_not_connected
     def send_action(self, action: dict) -> dict:
+        """Queue ``action``, a dict from exactly the 14 `features.action_names` (m, and
+        quaternion components; each arm in its base frame) to real numbers, and return the
+        targets queued: positions clamped to the workspace box, quaternions normalised.
+
+        Each value is a Python int or float, a numpy real scalar, or a numpy array or torch
+        tensor of one real element (`control.action_validation`). Anything else in any key
+        (strings, numeric ones included; None; containers; bools; NaN or inf; values no
+        float holds), a quaternion too short to normalise, a missing key or an unknown one
+        (rejected: a misnamed key usually means a policy made for another robot) rejects
+        the whole action without raising: the period runs as a `hold`, the arms keep
+        their last accepted targets (which are returned), ``rejected_actions`` counts it and
+        the log names the key and the problem (the first of each kind, then every
+        `action_validation.LOG_EVERY`-th). Huge finite positions are clamped, not rejected.
+        """
         names = features.action_names()
-        missing = [n for n in names if n not in action]
-        if missing:
-            raise ValueError(f"action is missing {missing}; expected the 14 names {names}")
-        vector = np.array([float(action[n]) for n in names])
-        try:
-            probe, needle = self.backend.send(
-                Pose(vector[:3], vector[3:7]), Pose(vector[7:10], vector[10:])
-            )
-        except ValueError as exc:
-            self.rejected_actions += 1
-            logger.warning("%s: %s", self, exc)
-            probe, needle = self.backend.targets()
+        probe, needle = self._queue(action)
         self._holding = False
         sent = np.concatenate((probe.as_vector(), needle.as_vector()))
         if self.live_view is not None:
             self.live_view.log_action(sent)
         return dict(zip(names, sent.tolist(), strict=True))
+
+    def _queue(self, action) -> tuple[Pose, Pose]:
+        """Send ``action`` through the command path and return the targets it queued; if it
+        is rejected, run the period as a hold and return the targets the arms hold."""
+        try:
+            vector = action_from_mapping(action)
+        except RejectedAction as exc:
+            self._rejections.reject(exc)
+            self.backend.hold()
+            return self.backend.targets()
+        try:
+            return self.backend.send(Pose(vector[:3], vector[3:7]), Pose(vector[7:10], vector[10:]))
+        except ValueError as exc:  # the command path's own refusal (`FollowerBackend.send`)
+            self._rejections.reject(exc)
+            return self.backend.targets()
 
     @check_if_not_connected
     def hold(self) -> None:
