@@ -5,6 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import rerun as rr
 from rrd_reading import RecordingContents
 
 from lerobot_daiss import features
@@ -15,6 +16,7 @@ from lerobot_daiss.phases import Phase
 from lerobot_daiss.testing.synthetic_dataset import DEFAULT_REPO_ID, make_synthetic_dataset
 from lerobot_daiss.viz import entities
 from lerobot_daiss.viz.dataset_viz import main
+from lerobot_daiss.viz.episode_recording import FILE_BATCHING, batcher_config
 
 EPISODE_LEN = {0: 24, 1: 24}
 TRAIN_CONFIG = Path(__file__).parents[2] / "configs" / "train_phase_act.yaml"
@@ -114,7 +116,7 @@ def test_every_frame_of_the_episode_is_logged_on_both_timelines(recorded, episod
 
 
 @pytest.mark.parametrize("episode", list(EPISODE_LEN))
-def test_imaging_quad_sits_at_the_probe_pose_with_that_frames_image(recorded, episode):
+def test_imaging_quad_sits_at_the_probe_pose_at_its_true_size(recorded, episode):
     named, rrd = recorded[1][episode]
     position, quat = pose(named, "observation.state", "probe")
     _, translation = rrd.array(entities.TOOL["probe"], "Transform3D:translation")
@@ -135,10 +137,24 @@ def test_imaging_quad_sits_at_the_probe_pose_with_that_frames_image(recorded, ep
     assert np.ptp(vertices[0][:, 0]) == pytest.approx(0.040 * 127 / 128, abs=1e-6)
     assert np.ptp(vertices[0][:, 2]) == pytest.approx(0.060 * 127 / 128, abs=1e-6)
 
+
+@pytest.mark.parametrize("episode", list(EPISODE_LEN))
+def test_imaging_quad_texture_is_that_frames_image_in_4096_grey_bytes(recorded, episode):
+    named, rrd = recorded[1][episode]
+    _, formats = rrd.series(entities.IMAGING_PLANE, "Mesh3D:albedo_texture_format")
     _, textures = rrd.series(entities.IMAGING_PLANE, "Mesh3D:albedo_texture_buffer")
+    assert len(textures) == EPISODE_LEN[episode]
+    # The bound: 64 × 64 texels, one grey byte each: 4 kB a frame (49 kB as RGB at 128 × 128).
+    assert {len(texture[0]) for texture in textures} == {4096}
+    assert formats[0] == [
+        {"width": 64, "height": 64, "pixel_format": None, "color_model": 1, "channel_datatype": 6}
+    ]  # ColorModel.L, ChannelDatatype.U8
     for t in (0, EPISODE_LEN[episode] // 2, EPISODE_LEN[episode] - 1):
-        texture = np.asarray(textures[t][0], dtype=np.uint8).reshape(128, 128, 3)
-        np.testing.assert_array_equal(texture, named["ultrasound"][t])
+        texture = np.asarray(textures[t][0], dtype=float).reshape(64, 64)
+        # That frame's 128 × 128 image: its luminance, each 2 × 2 block averaged.
+        luminance = named["ultrasound"][t] @ [0.299, 0.587, 0.114]
+        blocks = luminance.reshape(64, 2, 64, 2).mean(axis=(1, 3))
+        np.testing.assert_allclose(texture, blocks, atol=1.0)
 
 
 @pytest.mark.parametrize("episode", list(EPISODE_LEN))
@@ -220,3 +236,11 @@ def test_a_missing_episode_or_root_is_a_clear_error(recorded, tmp_path, capsys):
         with pytest.raises(SystemExit):
             main(["--repo-id", DEFAULT_REPO_ID, "--save", str(tmp_path / "x.rrd"), *argv])
         assert message in capsys.readouterr().err
+
+
+def test_a_recording_only_to_files_gathers_bigger_chunks(tmp_path):
+    file_sink = rr.FileSink(tmp_path / "episode.rrd")
+    assert batcher_config([file_sink]) is FILE_BATCHING
+    assert FILE_BATCHING.flush_tick.total_seconds() == 10.0
+    viewer = rr.GrpcSink("rerun+http://127.0.0.1:9876/proxy")
+    assert batcher_config([file_sink, viewer]) is None  # Rerun's default: frames as they come

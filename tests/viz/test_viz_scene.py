@@ -1,5 +1,5 @@
-"""The view's geometry helpers: the imaging quad's texture mapping, capsule poses, the
-clearance colours and the training config's phase loss weights."""
+"""The view's geometry helpers: the imaging quad's texture mapping and size, capsule poses,
+the clearance colours and the training config's phase loss weights."""
 
 from pathlib import Path
 
@@ -9,7 +9,13 @@ import pytest
 from lerobot_daiss.clinician.scripted_clinician import nominal_fr3_T_panda
 from lerobot_daiss.geometry import Pose, quaternion
 from lerobot_daiss.viz.dataset_viz import phase_loss_weights
-from lerobot_daiss.viz.frame_logger import BLOCKED_COLOR, CLEAR_COLOR, clearance_color
+from lerobot_daiss.viz.frame_logger import (
+    BLOCKED_COLOR,
+    CLEAR_COLOR,
+    QUAD_TEXTURE_MAX_PIXELS,
+    clearance_color,
+    quad_texture,
+)
 from lerobot_daiss.viz.scene import SceneGeometry, capsule_poses
 
 PROBE = Pose(np.array([0.5, 0.0, 0.1]), np.array([0.0, 1.0, 0.0, 0.0]))
@@ -31,6 +37,19 @@ def test_each_quad_corner_shows_the_pixel_at_that_point_of_the_image(shape):
     np.testing.assert_allclose(texel_col, col, atol=1e-9)
     np.testing.assert_allclose(corners[:, 1], 0.0)  # in the imaging plane (probe y = 0)
     np.testing.assert_allclose(sorted(set(row.round(9))), [0, geometry.height_px - 1])
+
+
+@pytest.mark.parametrize(
+    ("shape", "texture_shape"),
+    [((128, 128), (64, 64)), ((480, 640), (55, 73)), ((48, 64), (48, 64))],
+)
+def test_quad_texture_is_grey_within_the_bound_with_the_images_aspect(shape, texture_shape):
+    image = np.random.default_rng(0).integers(0, 256, (*shape, 3), dtype=np.uint8)
+    texture = quad_texture(image)
+    assert texture.shape == texture_shape and texture.dtype == np.uint8
+    assert texture.size <= QUAD_TEXTURE_MAX_PIXELS
+    # The mean grey level is the image's mean luminance (area averaging).
+    assert texture.mean() == pytest.approx((image @ [0.299, 0.587, 0.114]).mean(), abs=0.5)
 
 
 def test_scene_uses_the_nominal_base_to_base_transform_unless_given_one():

@@ -3,7 +3,8 @@ series. Modules: `entities` (the entity tree), `scene` (static geometry, MuJoCo-
 `frame_logger` (one frame of state, action and images, and a rollout's chunk, events and
 outcome), `blueprint` (the layout), `episode_recording` (one episode's recording),
 `dataset_viz` (``daiss-viz`` on a LeRobot dataset), `rollout_recorder` (``daiss-eval
---daiss.rrd_dir``: one .rrd per evaluation episode) and `live_view` (``--robot.live_view``)."""
+--daiss.rrd_dir``: one .rrd per evaluation episode), `live_view` (``--robot.live_view``),
+`viewer` (Rerun's viewer on 127.0.0.1) and `screenshot` (a PNG of a .rrd at one frame)."""
 
 from lerobot_daiss.viz.blueprint import daiss_blueprint
 from lerobot_daiss.viz.frame_logger import DaissFrameLogger, tool_poses

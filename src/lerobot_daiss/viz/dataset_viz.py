@@ -34,6 +34,7 @@ import yaml
 from lerobot_daiss import features
 from lerobot_daiss.perception import ImagingGeometry
 from lerobot_daiss.viz.blueprint import daiss_blueprint
+from lerobot_daiss.viz.episode_recording import batcher_config
 from lerobot_daiss.viz.frame_logger import DaissFrameLogger, tool_poses
 from lerobot_daiss.viz.scene import SceneGeometry
 from lerobot_daiss.viz.viewer import LOCALHOST, start_viewer, stop_viewer
@@ -195,9 +196,6 @@ def main(argv: list[str] | None = None) -> None:
     except (ValueError, FileNotFoundError) as error:
         parser.error(str(error))
 
-    recording = rr.RecordingStream(APPLICATION_ID)
-    recording.set_log_time_enabled(False)
-    blueprint = daiss_blueprint(dataset_cameras(dataset), dataset.fps)
     sinks, web_viewer = [], None
     if args.save is not None:
         args.save.parent.mkdir(parents=True, exist_ok=True)
@@ -212,6 +210,9 @@ def main(argv: list[str] | None = None) -> None:
         _, url = start_viewer(port=args.grpc_port)
     if args.web or args.save is None:
         sinks.append(rr.GrpcSink(url))
+    recording = rr.RecordingStream(APPLICATION_ID, batcher_config=batcher_config(sinks))
+    recording.set_log_time_enabled(False)
+    blueprint = daiss_blueprint(dataset_cameras(dataset), dataset.fps)
     recording.set_sinks(*sinks, default_blueprint=blueprint)
     try:
         start = time.perf_counter()

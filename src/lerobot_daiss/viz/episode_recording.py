@@ -6,6 +6,7 @@ live followers (`viz.live_view`) open one per episode."""
 from __future__ import annotations
 
 from collections.abc import Sequence
+from datetime import timedelta
 
 import rerun as rr
 from rerun.sinks import LogSinkLike
@@ -13,6 +14,17 @@ from rerun.sinks import LogSinkLike
 from lerobot_daiss.viz.blueprint import daiss_blueprint
 from lerobot_daiss.viz.frame_logger import DaissFrameLogger
 from lerobot_daiss.viz.scene import SceneGeometry
+
+FILE_BATCHING = rr.ChunkBatcherConfig(flush_tick=timedelta(seconds=10))
+"""Rerun's chunking of a recording written only to files: a chunk holds an entity's rows of
+up to 10 s (what a killed process can lose) or 2 MiB, not of Rerun's default 200 ms; at
+≈ 2 kB a chunk, 200 ms chunks were a third of a rollout's file."""
+
+
+def batcher_config(sinks: Sequence[LogSinkLike]) -> rr.ChunkBatcherConfig | None:
+    """`FILE_BATCHING` when every sink is a file; None (Rerun's default, which shows frames
+    in a viewer as they come) otherwise."""
+    return FILE_BATCHING if all(isinstance(sink, rr.FileSink) for sink in sinks) else None
 
 
 class EpisodeRecording:
@@ -31,7 +43,7 @@ class EpisodeRecording:
         cameras: Sequence[str],
         fps: float | None = None,
     ):
-        self.recording = rr.RecordingStream(application_id)
+        self.recording = rr.RecordingStream(application_id, batcher_config=batcher_config(sinks))
         self.recording.set_log_time_enabled(False)
         self.recording.set_sinks(*sinks, default_blueprint=daiss_blueprint(cameras, fps, True))
         self.recording.send_recording_name(name)

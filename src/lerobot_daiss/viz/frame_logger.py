@@ -11,8 +11,10 @@ and the episode's outcome (`log_outcome`). Entity paths and frames: `viz.entitie
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 
+import cv2
 import numpy as np
 import rerun as rr
 
@@ -27,6 +29,8 @@ JPEG_QUALITY = 90
 AXIS_COLORS = np.array([[230, 60, 60], [60, 180, 75], [60, 110, 230]], dtype=np.uint8)
 """x, y, z."""
 ARM_COLORS = {"probe": (40, 170, 200), "needle": (240, 150, 30)}
+CHUNK_COLOR = (250, 235, 40)
+"""The predicted chunk of either arm, distinct from the arm colours of the paths it runs over."""
 PHASE_COLORS = ((150, 150, 150), (60, 140, 230), (240, 170, 40), (220, 60, 60))
 PLAN_COLORS = ((60, 200, 90), (230, 50, 200))
 """Entry, target."""
@@ -38,6 +42,10 @@ NEEDLE_COLOR = (225, 225, 235)
 TOOL_AXIS_LENGTH_M = 0.03
 QUAD_TRIANGLES = np.array([[0, 2, 1], [0, 3, 2]])
 """The imaging quad's two triangles over `SceneGeometry.imaging_quad`'s corner order."""
+QUAD_TEXTURE_MAX_PIXELS = 64 * 64
+"""Texels of the imaging quad's texture at most (`quad_texture`): one grey byte each, 4 kB a
+frame, stored raw (Rerun's Mesh3D takes no JPEG). A 128 × 128 B-mode image becomes 64 × 64
+(0.6 mm × 0.9 mm a texel); the 2-D ultrasound view keeps every pixel."""
 SAFETY_EVENT_TEXT = {
     "commands_blocked": "collision gate held an arm on {n} control tick(s)",
     "commands_clamped": "workspace box clamped {n} arm command(s)",
@@ -66,6 +74,19 @@ def tool_poses(
 def xyzw(quat: np.ndarray) -> rr.Quaternion:
     """Rerun's quaternion of scalar-first ``(qw, qx, qy, qz)``."""
     return rr.Quaternion(xyzw=np.asarray(quat, dtype=float)[..., [1, 2, 3, 0]])
+
+
+def quad_texture(image: np.ndarray, max_pixels: int = QUAD_TEXTURE_MAX_PIXELS) -> np.ndarray:
+    """The imaging quad's texture of a B-mode image (uint8 ``(H, W, 3)``): its luminance,
+    area-averaged to at most ``max_pixels`` texels with the image's aspect ratio, uint8
+    ``(h, w)``. It spans the whole image, so `SceneGeometry.imaging_quad`'s texture
+    coordinates hold at any size."""
+    grey = cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2GRAY)
+    scale = math.sqrt(max_pixels / grey.size)
+    if scale >= 1.0:
+        return grey
+    size = (max(1, int(grey.shape[1] * scale)), max(1, int(grey.shape[0] * scale)))
+    return cv2.resize(grey, size, interpolation=cv2.INTER_AREA)
 
 
 def clearance_color(clearance: float, threshold: float) -> np.ndarray:
@@ -288,7 +309,8 @@ class DaissFrameLogger:
     def log_chunk(self, chunk: np.ndarray) -> None:
         """A predicted action chunk ``(T, 14)`` (`features.action_names` order, each arm's
         base frame, as the env or the robot receives them) at the current frame: each arm's
-        T commanded tool-tip positions in the FR3 base frame, points and the line through them."""
+        T commanded tool-tip positions in the FR3 base frame, points and the line through them
+        in `CHUNK_COLOR`."""
         self._set_time()
         chunk = np.asarray(chunk, dtype=float)
         index = {name: i for i, name in enumerate(features.action_names())}
@@ -299,8 +321,8 @@ class DaissFrameLogger:
                 tips = tips @ rotation.T + translation
             self.recording.log(
                 entities.CHUNK[arm],
-                rr.Points3D(tips, colors=ARM_COLORS[arm], radii=1e-3),
-                rr.LineStrips3D([tips], colors=ARM_COLORS[arm], radii=3e-4),
+                rr.Points3D(tips, colors=CHUNK_COLOR, radii=1e-3),
+                rr.LineStrips3D([tips], colors=CHUNK_COLOR, radii=3e-4),
             )
 
     def log_safety_counts(self, counts: Mapping[str, float]) -> None:
@@ -337,14 +359,23 @@ class DaissFrameLogger:
         for camera, image in images.items():
             rec.log(entities.CAMERA[camera], rr.Image(image).compress(jpeg_quality=JPEG_QUALITY))
         if "ultrasound" in images:
+            # Rerun's Mesh3D constructor takes RGB(A) textures only; its viewer (0.45) draws
+            # a grey (L8) one, given as fields, as grey.
+            texture = quad_texture(images["ultrasound"])
             corners, texcoords = self.scene.imaging_quad()
             rec.log(
                 entities.IMAGING_PLANE,
-                rr.Mesh3D(
+                rr.Mesh3D.from_fields(
                     vertex_positions=corners,
                     triangle_indices=QUAD_TRIANGLES,
                     vertex_texcoords=texcoords,
-                    albedo_texture=images["ultrasound"],
+                    albedo_texture_buffer=texture.tobytes(),
+                    albedo_texture_format=rr.components.ImageFormat(
+                        width=texture.shape[1],
+                        height=texture.shape[0],
+                        color_model="L",
+                        channel_datatype="U8",
+                    ),
                     face_rendering="DoubleSided",
                 ),
             )
