@@ -244,3 +244,42 @@ def test_a_recording_only_to_files_gathers_bigger_chunks(tmp_path):
     assert FILE_BATCHING.flush_tick.total_seconds() == 10.0
     viewer = rr.GrpcSink("rerun+http://127.0.0.1:9876/proxy")
     assert batcher_config([file_sink, viewer]) is None  # Rerun's default: frames as they come
+
+
+def test_a_dataset_without_daiss_features_gets_the_generic_view_and_one_line(tmp_path, capsys):
+    """Another robot's dataset: LeRobot's own view, written to --save, with one line naming
+    what the DAISS view lacks."""
+    from lerobot.datasets import LeRobotDataset
+
+    names = ["joint_1.pos", "joint_2.pos"]
+    spec = {"dtype": "float32", "shape": (2,), "names": names}
+    dataset = LeRobotDataset.create(
+        repo_id="other/robot",
+        fps=15,
+        features={"observation.state": spec, "action": spec},
+        root=tmp_path / "other",
+        use_videos=False,
+    )
+    for t in range(5):
+        value = np.full(2, 0.1 * t, dtype=np.float32)
+        dataset.add_frame({"observation.state": value, "action": value, "task": "other"})
+    dataset.save_episode()
+    dataset.finalize()
+    out = tmp_path / "generic.rrd"
+    main(
+        [
+            "--repo-id",
+            "other/robot",
+            "--root",
+            str(tmp_path / "other"),
+            "--episode-index",
+            "0",
+            "--save",
+            str(out),
+        ]
+    )
+    lines = [line for line in capsys.readouterr().err.splitlines() if "daiss-viz" in line]
+    assert len(lines) == 1 and "not a DAISS dataset" in lines[0] and "probe.x" in lines[0]
+    contents = RecordingContents(out)
+    assert not any(e.startswith(f"/{entities.WORLD}") for e in contents.entities())
+    assert {"/state", "/action"} <= contents.entities()  # lerobot-dataset-viz's layout

@@ -4,8 +4,11 @@
         --save episode_0.rrd --train-config configs/train_phase_act.yaml
     daiss-viz --repo-id daiss/sim_demos --root data/sim_demos --episode-index 0 --web
 
-With neither ``--save`` nor ``--web`` it opens Rerun's native viewer. ``--web`` runs Rerun's
-web viewer and its gRPC server until Ctrl-C. Either listens on 127.0.0.1 only
+A dataset without DAISS's state and action names gets LeRobot's generic view
+(``lerobot-dataset-viz``'s, written to ``--save`` or beside the dataset) and one line saying
+what is missing. With neither ``--save`` nor ``--web`` it opens Rerun's native viewer.
+``--web`` runs Rerun's web viewer and its gRPC server until Ctrl-C. Either listens on
+127.0.0.1 only
 (`viz.viewer`: ultrasound images are patient data); from another machine, forward the
 ports over SSH. The dataset
 arguments are ``lerobot-dataset-viz``'s; the timelines are the dataset's ``frame_index``
@@ -156,6 +159,44 @@ def phase_loss_weights(train_config: str | Path) -> list[float]:
     return [float(w) for w in weights]
 
 
+def missing_daiss_features(dataset) -> str | None:
+    """What keeps ``dataset`` from the DAISS view (its state and action must carry the DAISS
+    names, in any order), or None."""
+    for key, wanted in (
+        ("observation.state", features.state_names()),
+        ("action", features.action_names()),
+    ):
+        if key not in dataset.features:
+            return f"the dataset has no {key!r} feature"
+        names = set(dataset.features[key].get("names") or [])
+        missing = [name for name in wanted if name not in names]
+        if missing:
+            return f"the dataset's {key} has no {', '.join(missing[:3])}" + (
+                f" (and {len(missing) - 3} more)" if len(missing) > 3 else ""
+            )
+    return None
+
+
+def write_generic_view(dataset, episode_index: int, save: Path | None, batch_size: int) -> Path:
+    """LeRobot's own view of one episode (`lerobot_dataset_viz.visualize_dataset`), written
+    to ``save`` (or ``<dataset root>/viz/<repo>_episode_<i>.rrd``); returns the file. Only
+    to a file: LeRobot's viewer modes listen on every interface."""
+    from lerobot.scripts.lerobot_dataset_viz import visualize_dataset
+
+    out = (
+        save
+        or Path(dataset.root)
+        / "viz"
+        / f"{dataset.repo_id.replace('/', '_')}_episode_{episode_index}.rrd"
+    )
+    out.parent.mkdir(parents=True, exist_ok=True)
+    written = visualize_dataset(
+        dataset, episode_index, batch_size=batch_size, save=True, output_dir=out.parent
+    )
+    Path(written).replace(out)
+    return out
+
+
 def open_episode(repo_id: str, root: str | None, episode_index: int):
     """The LeRobotDataset of one episode; ValueError saying what is missing otherwise."""
     from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
@@ -195,6 +236,15 @@ def main(argv: list[str] | None = None) -> None:
             fr3_T_panda = BaseToBaseCalibration.load(args.calibration).fr3_T_panda
     except (ValueError, FileNotFoundError) as error:
         parser.error(str(error))
+    missing = missing_daiss_features(dataset)
+    if missing is not None:
+        out = write_generic_view(dataset, args.episode_index, args.save, args.batch_size)
+        print(
+            f"daiss-viz: {missing}, not a DAISS dataset: wrote LeRobot's generic view to {out} "
+            f"(open it with: rerun {out})",
+            file=sys.stderr,
+        )
+        return
 
     sinks, web_viewer = [], None
     if args.save is not None:
