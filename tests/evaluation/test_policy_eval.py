@@ -200,32 +200,10 @@ def _json_line(log: str) -> dict:
 @pytest.fixture(scope="module")
 def tiny_checkpoint(tmp_path_factory) -> Path:
     """An untrained, small PhaseACT saved as lerobot-train saves ``pretrained_model``."""
-    import torch
-    from lerobot.datasets import LeRobotDatasetMetadata
-    from lerobot.policies import make_policy, make_pre_post_processors
-
-    from lerobot_daiss.policies.phase_act import PhaseACTConfig
-    from lerobot_daiss.testing.synthetic_dataset import DEFAULT_REPO_ID, make_synthetic_dataset
+    from lerobot_daiss.testing.tiny_policy import untrained_phase_act
 
     base = tmp_path_factory.mktemp("daiss_eval")
-    root = make_synthetic_dataset(
-        base / "ds", n_episodes=2, episode_len=16, image_shape=(48, 64), ultrasound_shape=(64, 64)
-    )
-    torch.manual_seed(0)
-    config = PhaseACTConfig(
-        device="cpu",
-        dim_model=32,
-        n_heads=2,
-        dim_feedforward=64,
-        cnn_channels=[8, 8, 8, 8],
-        chunk_size=5,
-        n_action_steps=5,
-        use_vae=False,
-        push_to_hub=False,
-    )
-    meta = LeRobotDatasetMetadata(DEFAULT_REPO_ID, root=root)
-    policy = make_policy(config, ds_meta=meta)
-    pre, post = make_pre_post_processors(config, dataset_stats=meta.stats)
+    policy, pre, post = untrained_phase_act(base, chunk_size=5, n_action_steps=5)
     out = base / "pretrained_model"
     for part in (policy, pre, post):
         part.save_pretrained(out)

@@ -65,32 +65,10 @@ def evaluate(policy, preprocessor, postprocessor, rrd_dir, n_episodes, batch):
 @pytest.fixture(scope="module")
 def phase_act_rollouts(tmp_path_factory):
     """An untrained PhaseACT (relative actions) evaluated on 3 episodes in batches of 2."""
-    import torch
-    from lerobot.datasets import LeRobotDatasetMetadata
-    from lerobot.policies import make_policy, make_pre_post_processors
-
-    from lerobot_daiss.policies.phase_act import PhaseACTConfig
-    from lerobot_daiss.testing.synthetic_dataset import DEFAULT_REPO_ID, make_synthetic_dataset
+    from lerobot_daiss.testing.tiny_policy import untrained_phase_act
 
     base = tmp_path_factory.mktemp("rollouts")
-    root = make_synthetic_dataset(
-        base / "ds", n_episodes=2, episode_len=16, image_shape=(48, 64), ultrasound_shape=(64, 64)
-    )
-    torch.manual_seed(0)
-    config = PhaseACTConfig(
-        device="cpu",
-        dim_model=32,
-        n_heads=2,
-        dim_feedforward=64,
-        cnn_channels=[8, 8, 8, 8],
-        chunk_size=CHUNK_SIZE,
-        n_action_steps=N_ACTION_STEPS,
-        use_vae=False,
-        push_to_hub=False,
-    )
-    meta = LeRobotDatasetMetadata(DEFAULT_REPO_ID, root=root)
-    policy = make_policy(config, ds_meta=meta)
-    preprocessor, postprocessor = make_pre_post_processors(config, dataset_stats=meta.stats)
+    policy, preprocessor, postprocessor = untrained_phase_act(base, CHUNK_SIZE, N_ACTION_STEPS)
     rrd_dir = base / "eval" / "rrd"
     report = evaluate(policy, preprocessor, postprocessor, rrd_dir, N_EPISODES, BATCH)
     return rrd_dir, report
