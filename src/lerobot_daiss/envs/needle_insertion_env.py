@@ -73,13 +73,9 @@ from lerobot_daiss.control.action_validation import (
 )
 from lerobot_daiss.phases import Phase
 from lerobot_daiss.sim.config_simulation import SimulationConfig, check_seed
-from lerobot_daiss.sim.simulation import DaissSimulation, Observation
+from lerobot_daiss.sim.simulation import HOLD_ACTION, DaissSimulation, Observation
 
 logger = logging.getLogger(__name__)
-
-HOLD_ACTION = np.full(len(features.action_names()), np.nan)
-"""No new targets: the simulation rejects it and the arms keep heading to, then hold, their
-last accepted targets (the simulation's own hold, as the Robot's sim backend uses it)."""
 
 REST_STEPS = 15
 """Frames (1 s at 15 Hz, the scripted clinician's final hold) the tip must rest in the lesion."""

@@ -32,7 +32,6 @@ from typing import NamedTuple
 
 import numpy as np
 
-from lerobot_daiss import features
 from lerobot_daiss.control.calibration import BaseToBaseCalibration
 from lerobot_daiss.geometry import Pose
 from lerobot_daiss.robots.config_sim_follower_backend import SimFollowerConfig
@@ -41,13 +40,9 @@ from lerobot_daiss.robots.follower_backend import FollowerBackend, FollowerFrame
 from lerobot_daiss.robots.simulated_cadence import SlowLoopNotice
 from lerobot_daiss.sim.calibration_rig import calibrate_in_sim
 from lerobot_daiss.sim.config_simulation import MAX_SEED
-from lerobot_daiss.sim.simulation import DaissSimulation
+from lerobot_daiss.sim.simulation import HOLD_ACTION, DaissSimulation
 
 logger = logging.getLogger(__name__)
-
-HOLD_ACTION = np.full(len(features.action_names()), np.nan)
-"""No new targets: the simulation rejects it and the arms keep heading to, then hold, their
-last accepted targets, with the collision gate still running."""
 
 
 class EpisodeOutcome(NamedTuple):

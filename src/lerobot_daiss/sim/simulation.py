@@ -36,6 +36,10 @@ from lerobot_daiss.sim.phantom import PhantomSpec
 from lerobot_daiss.sim.scene import CAMERA_NAMES, DaissScene
 from lerobot_daiss.sim.ultrasound import UltrasoundSimulator
 
+HOLD_ACTION = np.full(len(features.action_names()), np.nan)
+"""No new targets: `DaissSimulation.apply_action` rejects it and the arms keep heading to,
+then hold, their last accepted targets, with the collision gate still running."""
+
 
 @dataclass(frozen=True)
 class Observation:
