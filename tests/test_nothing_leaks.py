@@ -251,6 +251,37 @@ def test_daiss_viz_web_serves_on_loopback_only(tmp_path):
     assert not any(p.is_running() and p.status() != psutil.STATUS_ZOMBIE for p in viewers)
 
 
+def test_daiss_viz_web_stopped_as_its_viewer_starts_leaves_no_viewer(tmp_path):
+    """A SIGTERM that reaches ``daiss-viz --web`` the moment its viewer process exists (before
+    the viewer listens) still stops the viewer: the handler is in place before the viewer
+    starts."""
+    from lerobot_daiss.testing.synthetic_dataset import DEFAULT_REPO_ID, make_synthetic_dataset
+
+    root = make_synthetic_dataset(
+        tmp_path / "ds",
+        n_episodes=1,
+        episode_len=8,
+        image_shape=(24, 32),
+        ultrasound_shape=(32, 32),
+    )
+    web, grpc = two_free_ports()
+    command = [
+        *(sys.executable, "-m", "lerobot_daiss.viz.dataset_viz"),
+        *("--repo-id", DEFAULT_REPO_ID, "--root", str(root), "--episode-index", "0"),
+        *("--web", "--web-port", str(web), "--grpc-port", str(grpc)),
+    ]
+    viz = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.monotonic() + START_TIMEOUT_S
+    viewers = []
+    while not viewers and viz.poll() is None and time.monotonic() < deadline:
+        viewers = psutil.Process(viz.pid).children(recursive=True)
+    viz.send_signal(signal.SIGTERM)
+    viz.wait(timeout=30)
+    assert viewers, "daiss-viz --web started no viewer"
+    psutil.wait_procs(viewers, timeout=15)
+    assert not any(p.is_running() and p.status() != psutil.STATUS_ZOMBIE for p in viewers)
+
+
 # --- the fake NDI tracker -------------------------------------------------------------------
 
 

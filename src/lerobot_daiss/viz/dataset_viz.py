@@ -40,7 +40,7 @@ from lerobot_daiss.viz.blueprint import daiss_blueprint
 from lerobot_daiss.viz.episode_recording import batcher_config
 from lerobot_daiss.viz.frame_logger import DaissFrameLogger, tool_poses
 from lerobot_daiss.viz.scene import SceneGeometry
-from lerobot_daiss.viz.viewer import LOCALHOST, start_viewer, stop_viewer
+from lerobot_daiss.viz.viewer import LOCALHOST, sigterm_deferred, start_viewer, stop_viewer
 
 logger = logging.getLogger(__name__)
 
@@ -246,25 +246,27 @@ def main(argv: list[str] | None = None) -> None:
         )
         return
 
-    sinks, web_viewer = [], None
+    sinks, web_viewer, recording = [], None, None
     if args.save is not None:
         args.save.parent.mkdir(parents=True, exist_ok=True)
         sinks.append(rr.FileSink(args.save))
-    if args.web:
-        web_viewer, url = start_viewer(
-            "--serve-web", f"--web-viewer-port={args.web_port}", port=args.grpc_port
-        )
-        print(f"web viewer: http://{LOCALHOST}:{args.web_port}/?url={url}")
-        signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))  # `finally` stops the viewer
-    elif args.save is None:  # the native viewer, left open
-        _, url = start_viewer(port=args.grpc_port)
-    if args.web or args.save is None:
-        sinks.append(rr.GrpcSink(url))
-    recording = rr.RecordingStream(APPLICATION_ID, batcher_config=batcher_config(sinks))
-    recording.set_log_time_enabled(False)
-    blueprint = daiss_blueprint(dataset_cameras(dataset), dataset.fps)
-    recording.set_sinks(*sinks, default_blueprint=blueprint)
+    if args.web:  # from here on a SIGTERM unwinds through `finally`, which stops the viewer
+        signal.signal(signal.SIGTERM, lambda *_: sys.exit(0))
     try:
+        if args.web:
+            with sigterm_deferred():  # one arriving inside Popen would orphan the viewer
+                web_viewer, url = start_viewer(
+                    "--serve-web", f"--web-viewer-port={args.web_port}", port=args.grpc_port
+                )
+            print(f"web viewer: http://{LOCALHOST}:{args.web_port}/?url={url}")
+        elif args.save is None:  # the native viewer, left open
+            _, url = start_viewer(port=args.grpc_port)
+        if args.web or args.save is None:
+            sinks.append(rr.GrpcSink(url))
+        recording = rr.RecordingStream(APPLICATION_ID, batcher_config=batcher_config(sinks))
+        recording.set_log_time_enabled(False)
+        blueprint = daiss_blueprint(dataset_cameras(dataset), dataset.fps)
+        recording.set_sinks(*sinks, default_blueprint=blueprint)
         start = time.perf_counter()
         n_frames = log_episode(recording, dataset, weights, fr3_T_panda, args.batch_size)
         recording.flush()
@@ -277,8 +279,9 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         pass
     finally:
-        if web_viewer is not None:
+        if recording is not None:
             recording.disconnect()
+        if web_viewer is not None:
             stop_viewer(web_viewer)
 
 

@@ -8,9 +8,12 @@ machine, forward the ports over SSH.
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import socket
 import subprocess
+from collections.abc import Iterator
 from pathlib import Path
 
 import rerun_cli
@@ -52,6 +55,26 @@ def start_viewer(
 
 
 def stop_viewer(process: subprocess.Popen) -> None:
-    """Terminate a viewer `start_viewer` started and wait for it."""
+    """Terminate a viewer `start_viewer` started and wait for it (killed if it has not
+    stopped within 10 s)."""
     process.terminate()
-    process.wait(timeout=10)
+    try:
+        process.wait(timeout=10)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
+@contextlib.contextmanager
+def sigterm_deferred() -> Iterator[None]:
+    """Hold a SIGTERM that arrives inside the block and re-deliver it to the handler that was
+    in place once the block ends: around `start_viewer`, so the caller has the process in hand
+    (to stop it) before a SIGTERM handler that exits can run. Main thread only."""
+    held = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: held.append(frame))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        if held and callable(previous):
+            previous(signal.SIGTERM, held[0])
