@@ -188,6 +188,32 @@ def test_missing_checkpoint_fails_with_one_message(tmp_path):
     )
 
 
+def test_a_checkpoint_for_other_images_is_refused_before_any_episode(tiny_checkpoint, tmp_path):
+    """The tiny checkpoint was trained on 64 × 64 ultrasound images; the env's default is
+    larger: daiss-eval names the mismatch and runs nothing."""
+    out = tmp_path / "eval"
+    proc = subprocess.run(
+        [
+            str(BIN / "daiss-eval"),
+            f"--policy.path={tiny_checkpoint}",
+            "--policy.device=cpu",
+            "--env.type=daiss",
+            "--eval.n_episodes=1",
+            "--eval.batch_size=1",
+            f"--output_dir={out}",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode != 0
+    (line,) = [line for line in proc.stderr.splitlines() if line.startswith("daiss-eval: error")]
+    assert "does not fit --env.type=daiss" in line
+    assert "'observation.images.ultrasound' has shape (3, 128, 128)" in line
+    assert "(3, 64, 64)" in line
+    assert not (out / "eval_info.json").exists()
+
+
 def _json_line(log: str) -> dict:
     """The one JSON line daiss-eval prints (``run_cli`` gives stdout, then stderr)."""
     (line,) = [line for line in log.splitlines() if line.startswith('{"n_episodes"')]

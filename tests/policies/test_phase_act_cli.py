@@ -7,6 +7,10 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -16,6 +20,7 @@ from lerobot.envs.configs import EnvConfig
 from lerobot.policies import make_policy, make_pre_post_processors
 from lerobot.utils.constants import ACTION, OBS_STATE
 
+from conftest import ULTRASOUND_SHAPE
 from lerobot_cli import BIN, run_cli
 from lerobot_daiss.features import IMAGE_KEYS, image_feature_key, state_names
 from lerobot_daiss.policies.phase_act import PhaseACTPolicy
@@ -110,6 +115,9 @@ def test_lerobot_train_then_load(dataset_root, tmp_path):
             "--policy.device=cpu",
             "--env.type=daiss",
             "--env.sim.episode_s=0.667",
+            # the size it was trained on (PhaseACT refuses another: input_check)
+            f"--env.sim.ultrasound_height={ULTRASOUND_SHAPE[0]}",
+            f"--env.sim.ultrasound_width={ULTRASOUND_SHAPE[1]}",
             "--eval.n_episodes=1",
             "--eval.batch_size=1",
             f"--output_dir={tmp_path / 'eval'}",
@@ -117,6 +125,33 @@ def test_lerobot_train_then_load(dataset_root, tmp_path):
         300,
     )
     assert "End of eval" in log
+
+
+def test_a_killed_training_resumes_to_its_final_step(dataset_root, tmp_path):
+    """``lerobot-train`` killed (SIGKILL) after its first checkpoint, then ``--resume=true``
+    from that checkpoint's train_config.json: the run ends at the step first asked for."""
+    out, steps = tmp_path / "train", 40
+    args = _train_args(dataset_root, out, steps=steps)
+    args[args.index(f"--save_freq={steps}")] = "--save_freq=2"
+    cmd = [str(BIN / "lerobot-train"), f"--config_path={TRAIN_CONFIG}", *args]
+    env = {**os.environ, "HF_HUB_OFFLINE": "1"}
+    config = out / "checkpoints" / "last" / "pretrained_model" / "train_config.json"
+    with subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE) as run:
+        deadline = time.monotonic() + 300
+        while not config.is_file() and run.poll() is None:  # `last` written after the step's
+            assert time.monotonic() < deadline, "no first checkpoint"
+            time.sleep(0.05)
+        run.kill()
+        stderr = run.communicate()[1].decode(errors="replace")
+    assert run.returncode == -signal.SIGKILL, stderr[-3000:]
+    saved = sorted(p.name for p in (out / "checkpoints").iterdir() if p.name != "last")
+    assert saved and int(saved[-1]) < steps  # killed mid-way, not at the end
+
+    log = run_cli([str(BIN / "lerobot-train"), f"--config_path={config}", "--resume=true"], 600)
+    assert "Resum" in log or "resum" in log
+    final = out / "checkpoints" / f"{steps:06d}" / "training_state" / "training_step.json"
+    assert json.loads(final.read_text())["step"] == steps
+    assert (out / "checkpoints" / "last").resolve().name == f"{steps:06d}"
 
 
 def test_lerobot_train_ddp_two_cpu_processes(dataset_root, tmp_path):

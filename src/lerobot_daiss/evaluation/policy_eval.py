@@ -258,6 +258,25 @@ def check_checkpoint(path: str | None) -> None:
         raise CheckpointError(f"checkpoint not found: {local} is not a directory")
 
 
+def check_policy_fits_env(policy_cfg, env_cfg) -> None:
+    """Refuse (`FeatureMismatchError`) a checkpoint whose inputs the env does not provide: a
+    camera it was trained with, an image size, the state layout (PhaseACT names its state
+    dims; the DAISS env's are `features.state_names`)."""
+    from lerobot.envs.utils import env_to_policy_features
+
+    from lerobot_daiss import features
+    from lerobot_daiss.envs.configuration_daiss import DaissEnvConfig
+    from lerobot_daiss.policies.input_check import check_inputs
+
+    provided = {k: tuple(f.shape) for k, f in env_to_policy_features(env_cfg).items()}
+    required = getattr(policy_cfg, "read_features", policy_cfg.input_features)
+    state_names = getattr(policy_cfg, "state_names", None)
+    env_state_names = features.state_names() if isinstance(env_cfg, DaissEnvConfig) else None
+    check_inputs(
+        required, provided, state_names, env_state_names, source=f"--env.type={env_cfg.type}"
+    )
+
+
 def pop_rrd_dir(args: list[str]) -> tuple[Path | None, list[str]]:
     """``--daiss.rrd_dir`` (``=DIR`` or ``DIR``) out of ``args``, and the other arguments."""
     rest, rrd_dir = [], None
@@ -283,6 +302,10 @@ def run_lerobot_eval(rrd_dir: Path | None = None) -> Path:
 
     @parser.wrap()
     def evaluate(cfg: EvalPipelineConfig) -> Path:
+        try:
+            check_policy_fits_env(cfg.policy, cfg.env)
+        except ValueError as error:
+            sys.exit(f"daiss-eval: error: {error}")
         if rrd_dir is None:
             eval_main(cfg)
         else:

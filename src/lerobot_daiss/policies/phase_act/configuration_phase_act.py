@@ -278,6 +278,13 @@ class PhaseACTConfig(PreTrainedConfig):
         return list(self.external_cameras)
 
     @property
+    def read_features(self) -> dict:
+        """The input features the policy reads (state, ultrasound, the external cameras it
+        uses): what an env or robot must provide, whatever else the dataset held."""
+        keys = {OBS_STATE, self.ultrasound_key, *self.external_cameras}
+        return {k: f for k, f in self.input_features.items() if k in keys}
+
+    @property
     def action_feature_names(self) -> list[str]:
         """The action names under the attribute LeRobot's relative-action wiring reads and
         ``make_policy`` writes."""

@@ -39,6 +39,7 @@ from torchvision.ops.misc import FrozenBatchNorm2d
 
 from lerobot_daiss.features import PHASE_NAME
 from lerobot_daiss.phases import N_PHASES, Phase
+from lerobot_daiss.policies.input_check import check_inputs
 
 from .configuration_phase_act import NEEDLE_PREFIX, PLAN_PREFIX, PROBE_PREFIX, PhaseACTConfig
 from .frame_tables import (
@@ -405,6 +406,7 @@ class PhaseACTPolicy(PreTrainedPolicy):
         if self.config.temporal_ensemble_coeff is not None:
             self.temporal_ensembler.reset()
         self._action_queue = deque(maxlen=self.config.n_action_steps)
+        self._inputs_checked = False
         offsets = self.config.history_offsets
         self._past_positions: deque[Tensor] = deque(maxlen=max(offsets, default=0) + 1)
         self._queue_phase: Tensor | None = None
@@ -523,6 +525,10 @@ class PhaseACTPolicy(PreTrainedPolicy):
         far the tools moved since (up to ``n_action_steps`` frames of motion).
         """
         self.eval()
+        if not self._inputs_checked:  # a checkpoint fed by another camera set / state layout
+            shapes = {k: tuple(v.shape[1:]) for k, v in batch.items() if isinstance(v, Tensor)}
+            check_inputs(self.config.read_features, shapes, source="this batch")
+            self._inputs_checked = True
         history = self._live_history(batch)  # every frame, also while the queue serves
         if self.config.temporal_ensemble_coeff is not None:
             return self.temporal_ensembler.update(self.predict_action_chunk(batch, history=history))
