@@ -19,14 +19,22 @@ def test_black_image_is_no_contact() -> None:
 def test_simulated_tissue_is_contact() -> None:
     image = UltrasoundSimulator(PhantomSpec(), seed=0).render(BEAM_DOWN, np.zeros(3), True)
     contact = detect_contact(image, GEOMETRY)
-    assert contact.in_contact and contact.coverage > 0.95
+    # Pressed on the phantom's centre, the near field (5–50 % of the 60 mm depth) is gel
+    # and tissue across the whole aperture: every column's mean is 92–120 grey (> 25) and
+    # its lateral speckle difference ≥ 6 (> 4), so all 128 columns count.
+    assert contact.in_contact and contact.coverage == 1.0
 
 
 def test_contact_coverage_counts_coupled_columns() -> None:
     image = np.clip(textured(np.random.default_rng(1)), 0, 255).astype(np.uint8)
     image[:, :80] = 0
     contact = detect_contact(image, GEOMETRY)
-    assert contact.coverage == pytest.approx(48 / 128, abs=0.03)
+    # Exactly the 48 textured columns: the zeroed ones have mean 0 (≤ dark_level 25). A
+    # textured column's near-field mean is 110 grey less the log-Rayleigh bias (−1.5 dB ·
+    # 255/60 = −6) ± 24/√58 (pixel sd 5.6 dB · 255/60 over 58 rows): 104 ± 3.6, 22 sd
+    # above 25; its mean lateral |Δ| is 14 ± 2, 5 sd above texture_level 4 (column 80's is
+    # its step from the black column 79).
+    assert contact.coverage == 48 / 128
     assert not contact.in_contact
     assert detect_contact(image, GEOMETRY, ContactConfig(min_coverage=0.3)).in_contact
 

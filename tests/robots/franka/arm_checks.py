@@ -50,6 +50,32 @@ FRANKA_DH = [  # (a_{i-1} m, d_i m, alpha_{i-1} rad), Craig's convention; the la
 """Franka's published kinematics (shared by the Panda and the FR3)."""
 
 
+PANDA_JOINT_LIMITS = np.array(
+    [
+        [-2.8973, 2.8973],
+        [-1.7628, 1.7628],
+        [-2.8973, 2.8973],
+        [-3.0718, -0.0698],
+        [-2.8973, 2.8973],
+        [-0.0175, 3.7525],
+        [-2.8973, 2.8973],
+    ]
+)
+"""rad, Franka's Panda datasheet."""
+
+PANDA_PY_HAND = np.array(
+    [
+        [math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0],
+        [-math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0],
+        [0.0, 0.0, 1.0, 0.103],
+        [0.0, 0.0, 0.0, 1.0],
+    ]
+)
+"""The end effector whose base pose ``panda_py.fk(q)`` returns, as flange-to-EE: the Franka
+Hand's −45° about the flange z axis, 0.103 m along it (fk(0) has z = 0.926 − 0.103 =
+0.823 m; Desk's Franka Hand is 0.1034 m)."""
+
+
 def flange_from_dh(q) -> np.ndarray:
     """Base-to-flange transform from joint positions, independent of franky and franky-sim."""
     transform = np.eye(4)

@@ -23,6 +23,7 @@ from lerobot_daiss.control import (
     WorkspaceLimits,
 )
 from lerobot_daiss.geometry import Pose, make_transform, quaternion
+from lerobot_daiss.robots.franka import arm_control_loop
 from lerobot_daiss.robots.franka.arm_control_loop import DEFAULT_CONTROL_RATE, DualArmControlLoop
 from lerobot_daiss.robots.franka.arm_driver import ArmConnectionError, ArmMotionError, ArmState
 
@@ -86,6 +87,7 @@ class FakeArm:
         tool_tip: Pose,
         command_time: float = 0.0,
         slow_commands: frozenset[int] | None = None,
+        sleep=time.sleep,
     ):
         self.name = name
         self.tool_tip = tool_tip
@@ -93,6 +95,8 @@ class FakeArm:
         """s each command takes (each of ``slow_commands``, if given)."""
         self.slow_commands = slow_commands
         """Indices of the commands that take ``command_time``; None: every command."""
+        self.sleep = sleep
+        """How a command takes its time (a `VirtualClock`'s, in the late-tick test)."""
         self.is_connected = True
         self.commands: list[Pose] = []
         self.commands_at_stop: list[int] = []
@@ -108,7 +112,7 @@ class FakeArm:
             self.is_connected = not isinstance(self.failure, ArmConnectionError)
             raise self.failure
         if self.slow_commands is None or len(self.commands) in self.slow_commands:
-            time.sleep(self.command_time)
+            self.sleep(self.command_time)
         self.commands.append(pose)
         self.tool_tip = pose
 
@@ -181,10 +185,10 @@ class OverlapCountingPipeline:
     def reset(self, probe: Pose, needle: Pose) -> None:
         self.pipeline.reset(probe, needle)
 
-    def tick(self):
+    def tick(self, *measured):
         self.ticking = True
         time.sleep(0.001)
-        result = self.pipeline.tick()
+        result = self.pipeline.tick(*measured)
         self.ticking = False
         return result
 
@@ -307,20 +311,40 @@ def test_an_unsafe_measured_pair_does_not_start():
     assert not loop.is_running
 
 
+class VirtualClock:
+    """Stands in for the loop module's ``time``: ``sleep`` advances ``monotonic`` at once and
+    nothing else does, so a tick's length is exactly what its commands take (virtually),
+    whatever the machine's load."""
+
+    def __init__(self):
+        self.now = 0.0
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.now += seconds
+        time.sleep(1e-4)  # real time, so the test thread gets to poll the loop
+
+
 @pytest.mark.parametrize(
     "slow", [None, frozenset({3, 7, 8, 20})], ids=["every tick", "ticks 3, 7, 8 and 20"]
 )
 @pytest.mark.timeout(30)
-def test_late_ticks_are_exactly_the_overrunning_ones(slow):
+def test_late_ticks_are_exactly_the_overrunning_ones(slow, monkeypatch):
     """A tick counts as late when it ends (tick and both commands) after the next period
-    has begun. The fake probe's slow commands take 1.5 periods, so each tick that sends
-    one is late. Every other tick takes well under a millisecond of the 50 ms period, and
-    after a late tick the schedule restarts from its end, so the next tick has a whole
-    period again and is on time, even right after a late one (ticks 7 and 8). Hence the
-    late count equals the number of slow commands among those sent: one more would mean
-    the loop rushes through missed periods, one fewer that it missed an overrun."""
+    has begun. On a virtual clock, the fake probe's slow commands take 1.5 periods, so each
+    tick that sends one is late; every other tick takes no time, and after a late tick the
+    schedule restarts from its end, so the next tick has a whole period again and is on
+    time, even right after a late one (ticks 7 and 8). Hence the late count equals the
+    number of slow commands among those sent: one more would mean the loop rushes through
+    missed periods, one fewer that it missed an overrun."""
     rate = 20.0
-    probe = FakeArm("probe_arm", PROBE_MEASURED, command_time=1.5 / rate, slow_commands=slow)
+    clock = VirtualClock()
+    monkeypatch.setattr(arm_control_loop, "time", clock)
+    probe = FakeArm(
+        "probe_arm", PROBE_MEASURED, command_time=1.5 / rate, slow_commands=slow, sleep=clock.sleep
+    )
     loop = DualArmControlLoop(
         make_pipeline(rate), probe, FakeArm("needle_arm", NEEDLE_MEASURED), rate=rate
     )
@@ -330,6 +354,9 @@ def test_late_ticks_are_exactly_the_overrunning_ones(slow):
     sent = len(probe.commands)
     assert loop.ticks == sent  # a stop ends the loop between ticks
     assert loop.late_ticks == (sent if slow is None else sum(i < sent for i in slow))
+    # The virtual time is the sum of the periods and the overruns: nothing was skipped.
+    late = sent if slow is None else loop.late_ticks
+    assert clock.now == pytest.approx((sent - late) / rate + late * 1.5 / rate)
 
 
 @pytest.fixture

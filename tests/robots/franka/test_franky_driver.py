@@ -87,10 +87,15 @@ def test_connect_and_read_state(fr3, request):
         np.testing.assert_allclose(q, FR3_HOME, atol=0.01)
     assert state.timestamp > first.timestamp
 
+    # franky-sim's O_T_EE (its own FR3 model, sent as float32) and the DH reference
+    # (test_franka_kinematics.py) agree to 1.0 µm and 2.4e-6 in the rotation entries
+    # (measured here); 2e-5 still shows a DH entry 0.1 mm off. On the real FR3 (its
+    # control box's own model, not checked here) the earlier 1 mm / 1e-3 stays.
+    tolerance = 2e-5 if "franky-sim" in request.node.callspec.id else 1e-3
     base_T_flange = pose_to_transform(*state.flange)
     expected_flange = flange_from_dh(q)
-    np.testing.assert_allclose(base_T_flange[:3, 3], expected_flange[:3, 3], atol=1e-3)
-    np.testing.assert_allclose(base_T_flange[:3, :3], expected_flange[:3, :3], atol=1e-3)
+    np.testing.assert_allclose(base_T_flange[:3, 3], expected_flange[:3, 3], atol=tolerance)
+    np.testing.assert_allclose(base_T_flange[:3, :3], expected_flange[:3, :3], atol=tolerance)
 
     expected_tip = base_T_flange @ fr3.config.flange_to_tip_transform()
     np.testing.assert_allclose(pose_to_transform(*state.tool_tip), expected_tip, atol=1e-9)

@@ -5,7 +5,10 @@ panda-python 1.1.1 from PyPI bundles libfranka 0.9.2, which cannot talk to frank
 (franky-sim speaks the FR3's protocol version 10; libfranka 0.9.2 rejects its state
 messages with "incorrect object size"). So the streaming logic is tested against
 `FakePanda`: a minimal stand-in for ``panda_py.Panda`` and its ``CartesianImpedance``
-controller whose arm jumps to each commanded pose.
+controller whose arm jumps to each commanded pose. The fake's measured ``O_T_EE`` comes from
+panda-python's own forward kinematics (``panda_py.fk``), never from the DH table in
+arm_checks that the tests check the driver's flange against (that table is itself checked
+against hand-derived poses in test_franka_kinematics.py).
 """
 
 from __future__ import annotations
@@ -18,7 +21,16 @@ import time
 
 import numpy as np
 import pytest
-from arm_checks import SIM_HOST, flange_from_dh, hardware_ip, offset_goal, pose_errors, stream
+from arm_checks import (
+    PANDA_JOINT_LIMITS,
+    PANDA_PY_HAND,
+    SIM_HOST,
+    flange_from_dh,
+    hardware_ip,
+    offset_goal,
+    pose_errors,
+    stream,
+)
 
 from lerobot_daiss.geometry import pose_to_transform, quaternion, transform_to_pose
 from lerobot_daiss.robots.franka.arm_driver import ArmConnectionError, ArmMotionError
@@ -28,6 +40,8 @@ from lerobot_daiss.robots.franka.franky_driver import FrankyArmDriver
 from lerobot_daiss.robots.franka.panda_driver import PandaArmDriver, import_panda_py
 
 panda_py = import_panda_py()  # with its controllers and libfranka submodules
+PANDA_PY_FK = panda_py.fk
+"""panda-python's forward kinematics (C++): ``O_T_EE`` for the `PANDA_PY_HAND` end effector."""
 
 FAKE_HOST = "127.0.0.4"
 """Where a bare TCP listener stands in for the Panda's FCI port (the driver probes it)."""
@@ -46,19 +60,6 @@ NEEDLE_TOOL = [
 PANDA_START = [0.0, -math.pi / 4, 0.0, -3 * math.pi / 4, 0.0, math.pi / 2, math.pi / 4]
 """panda-python's start posture (rad)."""
 
-PANDA_JOINT_LIMITS = np.array(
-    [
-        [-2.8973, 2.8973],
-        [-1.7628, 1.7628],
-        [-2.8973, 2.8973],
-        [-3.0718, -0.0698],
-        [-2.8973, 2.8973],
-        [-0.0175, 3.7525],
-        [-2.8973, 2.8973],
-    ]
-)
-"""rad, Franka's Panda datasheet."""
-
 HAND = np.array(
     [
         [math.sqrt(0.5), math.sqrt(0.5), 0.0, 0.0],
@@ -70,7 +71,7 @@ HAND = np.array(
 """``F_T_EE`` of the Franka Hand, as Desk configures it."""
 
 POSITION_TOLERANCE = 0.004
-"""m, as for the FR3 (the fake reaches every target exactly)."""
+"""m, on the real Panda: as measured for the FR3 on franky-sim (test_franky_driver.py)."""
 ROTATION_TOLERANCE = math.radians(1.0)
 
 REFLEX = 'libfranka: Move command aborted: motion aborted by reflex! ["cartesian_reflex"]'
@@ -122,8 +123,7 @@ class FakePanda:
     def __init__(self, hostname, name="panda", realtime_config=None):
         self.hostname = hostname
         self.realtime_config = realtime_config
-        self.q = np.array(PANDA_START)
-        self.base_T_ee = flange_from_dh(self.q) @ HAND
+        self.move_joints(PANDA_START)
         self.clock = 0.0
         self.clock_running = True
         self.collision_behavior = None
@@ -131,6 +131,12 @@ class FakePanda:
         self.error: Exception | None = None
         self.recoveries = 0
         FakePanda.latest = self
+
+    def move_joints(self, q) -> None:
+        """Put the arm at joints ``q`` (rad): ``O_T_EE`` by panda-python's kinematics, with
+        its end effector swapped for the configured `HAND`."""
+        self.q = np.array(q, dtype=float)
+        self.base_T_ee = PANDA_PY_FK(self.q) @ np.linalg.inv(PANDA_PY_HAND) @ HAND
 
     def get_robot(self):
         return self
@@ -225,25 +231,50 @@ def streaming_fake(connected_fake):
 
 
 @pytest.mark.timeout(60)
-def test_connect_and_read_state(panda):
+def test_connect_and_read_state(panda, request):
     state = panda.read_state()
     q = state.joint_positions
     assert q.shape == (7,) and np.isfinite(q).all()
     assert np.all(q >= PANDA_JOINT_LIMITS[:, 0]) and np.all(q <= PANDA_JOINT_LIMITS[:, 1])
 
+    # The flange is O_T_EE · F_T_EE⁻¹. On the fake, O_T_EE is panda-python's FK, which
+    # equals the DH reference to float precision (test_franka_kinematics.py): a wrong
+    # table or a wrong composition in the driver shows far above 1e-9. On the real Panda
+    # (its control box's own model, not checked here) the earlier 1 mm / 1e-3 stays.
+    fake = request.node.callspec.params["panda"] == "fake-panda_py"
     base_T_flange = pose_to_transform(*state.flange)
-    np.testing.assert_allclose(base_T_flange, flange_from_dh(q), atol=1e-3)
+    np.testing.assert_allclose(base_T_flange, flange_from_dh(q), atol=1e-9 if fake else 1e-3)
     expected_tip = base_T_flange @ panda.config.flange_to_tip_transform()
     np.testing.assert_allclose(pose_to_transform(*state.tool_tip), expected_tip, atol=1e-9)
 
 
 @pytest.mark.timeout(60)
-def test_small_tool_tip_offset_is_reached(panda):
+def test_small_tool_tip_offset_is_reached(panda, request):
     goal = offset_goal(panda.read_state().tool_tip, [0.01, 0.01, -0.01], math.radians(5.0))
     stream([(panda, goal)], duration=2.0)
     position_error, rotation_error = pose_errors(panda.read_state().tool_tip, goal)
+    if request.node.callspec.params["panda"] == "fake-panda_py":
+        # The queue covers 17.3 mm at 0.05 m/s and 5° at 0.5 rad/s in 35 of its 200 ticks
+        # (counted, not timed), in steps of 0.5 mm (< max_position_error), and the fake arm
+        # jumps to each target: the tip ends on the goal up to float rounding.
+        assert position_error < 1e-9 and rotation_error < 1e-7
+        return
     assert position_error < POSITION_TOLERANCE
     assert rotation_error < ROTATION_TOLERANCE
+
+
+@pytest.mark.timeout(30)
+def test_read_state_is_the_dh_flange_across_the_joint_space(connected_fake):
+    """The fake arm put at 50 joint configurations: each read gives those joints and the
+    DH reference's flange (see `test_connect_and_read_state` for the tolerance)."""
+    rng = np.random.default_rng(0)
+    for q in rng.uniform(PANDA_JOINT_LIMITS[:, 0], PANDA_JOINT_LIMITS[:, 1], size=(50, 7)):
+        FakePanda.latest.move_joints(q)
+        state = connected_fake.read_state()
+        np.testing.assert_array_equal(state.joint_positions, q)
+        np.testing.assert_allclose(pose_to_transform(*state.flange), flange_from_dh(q), atol=1e-9)
+        expected_tip = flange_from_dh(q) @ connected_fake.config.flange_to_tip_transform()
+        np.testing.assert_allclose(pose_to_transform(*state.tool_tip), expected_tip, atol=1e-9)
 
 
 @pytest.mark.timeout(30)
