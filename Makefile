@@ -12,7 +12,7 @@ export MUJOCO_GL ?= egl
 export LP_NUM_THREADS ?= 0
 export PYTHONHASHSEED := 0
 
-.PHONY: venv system-deps test test-fast demo pipeline lint format bench clean
+.PHONY: venv system-deps test test-fast demo pipeline figures lint format bench clean
 
 # LeRobot decodes dataset videos with torchcodec, which loads FFmpeg's shared libraries (4-7);
 # without them it falls back to PyAV and prints a warning at every start. As root with apt,
@@ -54,6 +54,10 @@ demo: $(STAMP) system-deps
 # record → train → evaluate at a small scale (examples/sim_pipeline.sh; about 5 min).
 pipeline: $(STAMP) system-deps
 	VENV_BIN=$(VENV)/bin examples/sim_pipeline.sh
+
+# The paper's tracking figures (Figs. 6-7) from the simulated move-and-hold protocol.
+figures: $(STAMP) system-deps
+	$(VENV)/bin/python examples/paper_figures.py --out docs/figures
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks examples

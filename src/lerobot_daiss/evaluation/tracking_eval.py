@@ -132,8 +132,10 @@ def run_trials(
     seed: int = 0,
     tracker_config: SimulatedTrackerConfig | None = None,
     filter_hz: float = 0.0,
+    traces: list[list[Frame]] | None = None,
 ) -> tuple[list[dict], TeleopRig]:
-    """Run ``n_trials`` move-and-hold trials in one simulation; per-trial scores."""
+    """Run ``n_trials`` move-and-hold trials in one simulation; per-trial scores. With
+    ``traces``, each trial's frames (move and dwell) are appended to it."""
     rig = TeleopRig(seed, tracker_config, filter_hz=filter_hz)
     rng = np.random.default_rng([seed, 4])
     home = dict(LEADER_HOME)
@@ -152,6 +154,8 @@ def run_trials(
                 rig.step({arm: interpolate(home[arm], goals[arm], alpha) for arm in ARMS})
             )
         results.append(score_trial(frames, arrival_s, goals))
+        if traces is not None:
+            traces.append(frames)
         for k in range(round((RETURN_S + REST_S) / rig.dt)):
             alpha = float(minimum_jerk(k * rig.dt / RETURN_S))
             rig.step({arm: interpolate(goals[arm], home[arm], alpha) for arm in ARMS})
