@@ -18,6 +18,7 @@ METRIC_NAMES = {
     "phase_reached",
     *(phase_metric(p) for p in Phase),
     "phase2_time_s",
+    "probe_overshoot_mm",
     "target_in_view_fraction",
     "commands_blocked",
     "commands_clamped",
@@ -60,6 +61,7 @@ def expert_episode():
                 "error_mm": 1e3 * sim.tip_to_target(),
                 "time_s": sim.time_s,
                 "target_visible": bool(last.ultrasound.target.visible),
+                "probe_mm": 1e3 * sim.scene.tool_pose("probe", "phantom")[0].copy(),
                 "blocked": sim.pipeline.gate.blocked_count,
                 "clamped": sim.pipeline.clamped_commands,
                 "collisions": sim.collisions,
@@ -121,6 +123,22 @@ def test_phase2_time_runs_from_first_contact_to_the_target_plane(expert_episode)
         else:
             assert m["phase2_time_s"] == pytest.approx(DT * (entered_alignment - entered_scanning))
             assert m["phase2_time_s"] == pytest.approx(m[phase_metric(Phase.ANATOMICAL_SCANNING)])
+
+
+@pytest.mark.slow
+def test_probe_overshoot_is_the_probes_furthest_travel_from_the_target_plane(expert_episode):
+    """-1 until the target plane is acquired, then the running maximum of the probe tip's
+    distance from where it was at that step (ground truth, phantom frame). The clinician
+    holds its view from then on, so its overshoot stays small (< 2 mm: the probe settles
+    while the needle moves; a scan running past the plane would be tens of mm)."""
+    phases = np.array([s["info"]["phase"] for s in expert_episode])
+    acquired = np.argmax(phases >= Phase.NEEDLE_ALIGNMENT)
+    probe = np.array([s["probe_mm"] for s in expert_episode])
+    travel = np.maximum.accumulate(np.linalg.norm(probe[acquired:] - probe[acquired], axis=1))
+    overshoot = np.array([s["info"]["metrics"]["probe_overshoot_mm"] for s in expert_episode])
+    assert (overshoot[:acquired] == NOT_REACHED).all()
+    np.testing.assert_allclose(overshoot[acquired:], travel, atol=1e-9)
+    assert overshoot[-1] < 2.0
 
 
 def test_holding_still_times_out_in_phase_0():

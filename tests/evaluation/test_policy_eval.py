@@ -42,6 +42,7 @@ def _metrics(**overrides) -> dict:
         "phase_reached": 0.0,
         **{phase_metric(p): 0.0 for p in Phase},
         "phase2_time_s": -1.0,
+        "probe_overshoot_mm": -1.0,
         "target_in_view_fraction": 0.0,
         "commands_blocked": 0.0,
         "commands_clamped": 0.0,
@@ -90,13 +91,26 @@ def test_report_aggregates_as_documented(tmp_path):
     )
     done = {"phase_reached": 3.0, "success": 1.0, "failure_code": 0.0, "target_in_view_fraction": 1}
     episodes = [
-        _metrics(targeting_error_mm=1.0, phase2_time_s=10.0, **{scanning: 10.0}, **done),
-        _metrics(targeting_error_mm=3.0, phase2_time_s=14.0, **{scanning: 14.0}, **done),
+        _metrics(
+            targeting_error_mm=1.0,
+            phase2_time_s=10.0,
+            probe_overshoot_mm=0.5,
+            **{scanning: 10.0},
+            **done,
+        ),
+        _metrics(
+            targeting_error_mm=3.0,
+            phase2_time_s=14.0,
+            probe_overshoot_mm=1.5,
+            **{scanning: 14.0},
+            **done,
+        ),
         _metrics(targeting_error_mm=20.0, phase_reached=1.0, **{scanning: 5.0}),
         _metrics(
             targeting_error_mm=8.0,
             phase_reached=2.0,
             phase2_time_s=6.0,
+            probe_overshoot_mm=4.0,
             collisions=4.0,
             commands_blocked=7.0,
             failure_code=float(FailureReason.COLLISION),
@@ -110,6 +124,7 @@ def test_report_aggregates_as_documented(tmp_path):
     assert a["targeting_error_mm"]["all"]["mean"] == pytest.approx(8.0)
     assert a["targeting_error_mm"]["all"]["median"] == pytest.approx(5.5)
     assert a["phase2_time_s"]["n"] == 3 and a["phase2_time_s"]["mean"] == pytest.approx(10.0)
+    assert a["probe_overshoot_mm"]["n"] == 3 and a["probe_overshoot_mm"]["mean"] == 2.0
     assert a["target_in_view_fraction"]["n"] == 2
     assert a["phase_duration_s_mean"]["anatomical_scanning"] == pytest.approx(35.0 / 4)
     assert a["failure_reasons"] == {

@@ -34,6 +34,10 @@ its way elsewhere is no success and the targeting error is that of the needle at
 * ``phase2_time_s``: the paper's Phase II time, from entering ANATOMICAL_SCANNING (first
   ultrasound contact) to entering NEEDLE_ALIGNMENT (target plane acquired); ``-1`` while
   NEEDLE_ALIGNMENT has not been reached;
+* ``probe_overshoot_mm``: how far the probe tip travelled from where it was when the
+  target plane was acquired (entering NEEDLE_ALIGNMENT), at most, over the rest of the
+  episode (mm, phantom frame): a scan that runs on past the plane, as the paper saw at low
+  scanning weights; ``-1`` while NEEDLE_ALIGNMENT has not been reached;
 * ``target_in_view_fraction``: fraction of the NEEDLE_INSERTION steps with the lesion
   visible in the image (0 before insertion);
 * ``commands_blocked``: control ticks (``--env.sim.control_rate_hz``) at which the
@@ -194,6 +198,9 @@ class NeedleInsertionEnv(gym.Env):
         """Step at which each phase reached so far was first observed."""
         self._insertion_steps = 0
         self._insertion_in_view = 0
+        self._plane_probe: np.ndarray | None = None
+        """Probe tip (phantom frame, m) when the target plane was acquired."""
+        self._overshoot = NOT_REACHED
         self._rejected = 0
         self._succeeded = False
         self._tip = self._tip_position()
@@ -211,6 +218,12 @@ class NeedleInsertionEnv(gym.Env):
         if obs.phase > self._phase_reached:
             self._phase_reached = Phase(obs.phase)
             self._entered[self._phase_reached] = self._steps
+        if obs.phase >= Phase.NEEDLE_ALIGNMENT:
+            probe = self.sim.scene.tool_pose("probe", "phantom")[0]
+            if self._plane_probe is None:
+                self._plane_probe, self._overshoot = probe.copy(), 0.0
+            travel = 1e3 * float(np.linalg.norm(probe - self._plane_probe))
+            self._overshoot = max(self._overshoot, travel)
         if obs.phase == Phase.NEEDLE_INSERTION:
             self._insertion_steps += 1
             self._insertion_in_view += obs.ultrasound.target.visible
@@ -274,6 +287,7 @@ class NeedleInsertionEnv(gym.Env):
                 if aligned in self._entered
                 else NOT_REACHED
             ),
+            "probe_overshoot_mm": self._overshoot,
             "target_in_view_fraction": (
                 self._insertion_in_view / self._insertion_steps if self._insertion_steps else 0.0
             ),

@@ -30,7 +30,8 @@ the success rate with ``pc_success``, else the report refuses the file (ValueErr
 
 Aggregate: ``n_episodes``, ``n_success``, ``success_rate``, LeRobot's ``pc_success_ci95``;
 ``targeting_error_mm`` over the successes and over all episodes; ``phase2_time_s`` over
-the episodes that reached NEEDLE_ALIGNMENT; ``target_in_view_fraction`` over those that
+the episodes that reached NEEDLE_ALIGNMENT, and ``probe_overshoot_mm`` over those (null
+in an older file without it); ``target_in_view_fraction`` over those that
 reached NEEDLE_INSERTION; ``phase_duration_s_mean`` (all episodes); ``failure_reasons``
 (count per `FailureReason.describe` text, failures only); totals of ``collisions`` (policy
 steps with the arms in contact), ``commands_blocked`` (control ticks), ``commands_clamped``
@@ -72,6 +73,8 @@ METRICS = [
     "failure_code",
 ]
 """The env's metrics an episode of ``eval_info.json`` must have."""
+OPTIONAL_METRICS = ["probe_overshoot_mm"]
+"""Metrics added later: an older ``eval_info.json`` without them reports them as null."""
 CSV_COLUMNS = [
     "episode_ix",
     "seed",
@@ -80,6 +83,7 @@ CSV_COLUMNS = [
     "phase_reached",
     *PHASE_COLUMNS,
     "phase2_time_s",
+    *OPTIONAL_METRICS,
     "target_in_view_fraction",
     *COUNTERS,
     "failure_reason",
@@ -122,6 +126,13 @@ def report_from_eval_info(path: str | Path) -> dict:
             "all": _stats([e["targeting_error_mm"] for e in episodes]),
         },
         "phase2_time_s": _stats([e["phase2_time_s"] for e in reached_alignment]),
+        "probe_overshoot_mm": _stats(
+            [
+                e["probe_overshoot_mm"]
+                for e in reached_alignment
+                if e["probe_overshoot_mm"] is not None
+            ]
+        ),
         "target_in_view_fraction": _stats(
             [e["target_in_view_fraction"] for e in reached_insertion]
         ),
@@ -164,6 +175,7 @@ def _episodes(eval_info: dict, path: Path) -> list[dict]:
                     "phase_reached": phase_reached,
                     **{name: metrics[name] for name in PHASE_COLUMNS},
                     "phase2_time_s": metrics["phase2_time_s"],
+                    **{name: metrics.get(name) for name in OPTIONAL_METRICS},
                     "target_in_view_fraction": metrics["target_in_view_fraction"],
                     **{name: int(metrics[name]) for name in COUNTERS},
                     "failure_reason": failure_reason(metrics),
@@ -215,6 +227,7 @@ def summary_lines(report: dict) -> list[str]:
         f"all {_mean_std(error['all'])}",
         f"Phase II time (s): {_mean_std(phase2)} over {phase2['n']} episode(s) that reached "
         "NEEDLE_ALIGNMENT",
+        f"probe travel after the target plane (mm): {_mean_std(a['probe_overshoot_mm'])}",
         f"mean time per phase (s): {durations}",
         f"failures: {failures or 'none'}",
         f"safety: {a['collisions_total']} collision steps, {a['commands_blocked_total']} "
