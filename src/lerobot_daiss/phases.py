@@ -119,6 +119,11 @@ class PhaseTracker:
             self._streak = 0
         return self.phase
 
+    def discard_streak(self) -> None:
+        """Forget the consecutive frames counted towards the next transition (the image froze:
+        they are no longer current); the phase stays."""
+        self._streak = 0
+
     def _frames_needed(self) -> int:
         c = self.config
         return (c.contact_frames, c.view_frames, c.alignment_frames)[self.phase]

@@ -6,6 +6,13 @@ target sightings and the probe pose into the plan; the phase tracker decides the
 from those observations and the measured tool poses. `ProcedureMonitor` is that one
 definition, so the gym env, the Robot's ``sim`` backend and its ``franka`` backend produce
 identical ``observation.state`` vectors for identical measurements.
+
+A frame that repeats the one before (`perception.frozen_image`: identical, or within
+noise) is no new observation: the planner takes no sighting from it and the phase tracker
+does not count it towards a transition, so a frozen image can never advance the phase.
+Once the repeats make the image frozen (``frozen_image.frozen_frames`` of them while the
+probe or the needle moves) `image_frozen` is True — the follower then holds the needle —
+and the frames counted towards the next transition are discarded.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from lerobot_daiss.perception import (
     UltrasoundFeatures,
     extract_features,
 )
+from lerobot_daiss.perception.frozen_image import FrozenImageConfig, FrozenImageDetector
 from lerobot_daiss.phases import Phase, PhaseTracker, PhaseTrackerConfig
 from lerobot_daiss.planning import NeedlePlan, NeedlePlanner, PlannerConfig
 
@@ -36,6 +44,8 @@ class MonitorConfig:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     detector: DetectorConfig = field(default_factory=DetectorConfig)
     """Thresholds of the ultrasound image detectors."""
+    frozen_image: FrozenImageConfig = field(default_factory=FrozenImageConfig)
+    """When a B-mode frame repeats the one before, and when the image counts as frozen."""
 
 
 class ProcedureState(NamedTuple):
@@ -57,6 +67,7 @@ class ProcedureMonitor:
         self.tracker = PhaseTracker(self.config.tracker)
         self._planner_config = self.config.planner
         self.planner: NeedlePlanner | None = None
+        self.frozen_image = FrozenImageDetector(self.config.frozen_image)
         self._fr3_T_panda = np.eye(4)
 
     def reset(self, prior_target, surface_height: float, fr3_T_panda: np.ndarray) -> None:
@@ -72,6 +83,13 @@ class ProcedureMonitor:
         else:
             self.planner.reset(prior_target, surface_height)
         self.tracker.reset()
+        self.frozen_image.reset()
+
+    @property
+    def image_frozen(self) -> bool:
+        """The B-mode image is frozen (`perception.frozen_image`): the latest frames repeat one
+        another although a tool moved, or for ``frozen_image.frozen_frames_still`` frames."""
+        return self.frozen_image.frozen
 
     def needle_in_fr3(self, needle: Pose) -> Pose:
         """A pose in the Panda base frame expressed in the FR3 base frame."""
@@ -91,9 +109,17 @@ class ProcedureMonitor:
         (s)."""
         if self.planner is None:
             raise RuntimeError("ProcedureMonitor.update before reset()")
+        needle_fr3 = self.needle_in_fr3(needle)
+        self.frozen_image.update(b_mode, (probe, needle_fr3))
         us = extract_features(b_mode, self.imaging, self.config.detector)
-        plan = self.planner.observe(probe, us.contact.in_contact, us.target)
-        phase = self.tracker.update(us, probe, self.needle_in_fr3(needle), plan.entry, dt)
+        if self.frozen_image.new_observation:
+            plan = self.planner.observe(probe, us.contact.in_contact, us.target)
+            phase = self.tracker.update(us, probe, needle_fr3, plan.entry, dt)
+        else:  # a repeated frame: nothing new to plan or decide on
+            if self.frozen_image.frozen:
+                self.tracker.discard_streak()
+            plan = self.planner.plan()
+            phase = self.tracker.phase
         state = features.state_vector(
             probe.as_vector(),
             needle.as_vector(),

@@ -13,6 +13,12 @@ missing or unknown key: `control.action_validation`) is counted in ``rejected_ac
 logged (rate-limited) and not executed: the arms hold their last accepted targets, and the
 returned action says so. `hold` (LeRobot's command-hold opt-in, used by ``lerobot-rollout``
 while the policy has no action) is the same safety hold without a command.
+
+Sensor faults (`sensor_faults`): a camera that fails mid-episode makes the backend repeat
+its last image and the follower hold both arms, refusing every command until the next
+episode, so the loop and its recording go on instead of ending in a traceback; a frozen
+ultrasound image holds the needle arm until the image is live again. One log line per
+onset.
 """
 
 from __future__ import annotations
@@ -36,6 +42,7 @@ from lerobot_daiss.geometry import Pose
 from lerobot_daiss.robots import follower_link
 from lerobot_daiss.robots.config_daiss_follower import DaissFollowerConfig
 from lerobot_daiss.robots.follower_backend import FollowerBackend
+from lerobot_daiss.robots.sensor_faults import SensorFaults
 
 logger = logging.getLogger(__name__)
 
@@ -70,6 +77,8 @@ class DaissFollower(Robot):
         self.config = config
         self.backend = make_follower_backend(config)
         self._rejections = RejectionLog(logger, f"{self} send_action")
+        self.sensor_faults = SensorFaults(logger, str(self))
+        """Camera-loss and frozen-ultrasound holds, with their counts."""
         self._holding = False
         self.live_view = None
         """`viz.live_view.LiveView` while connected with ``config.live_view``."""
@@ -103,6 +112,7 @@ class DaissFollower(Robot):
 
     @check_if_already_connected
     def connect(self, calibrate: bool = True) -> None:
+        self.sensor_faults.clear()
         self.backend.connect()
         if self.base_to_base is not None:
             logger.info("%s: fr3_T_panda from %s", self, self.calibration_fpath)
@@ -144,6 +154,7 @@ class DaissFollower(Robot):
     @check_if_not_connected
     def get_observation(self) -> dict:
         frame = self.backend.observe()
+        self.sensor_faults.observe(frame)
         probe_target, needle_target = self.backend.targets()
         follower_link.publish(
             self.id,
@@ -190,15 +201,24 @@ class DaissFollower(Robot):
 
     def _queue(self, action) -> tuple[Pose, Pose]:
         """Send ``action`` through the command path and return the targets it queued; if it
-        is rejected, run the period as a hold and return the targets the arms hold."""
+        is rejected, run the period as a hold and return the targets the arms hold. While a
+        camera is lost every command is refused (a hold); while the ultrasound image is
+        frozen the needle arm keeps its last target."""
+        if self.sensor_faults.holds_both:
+            self.sensor_faults.refuse()
+            self.backend.hold()
+            return self.backend.targets()
         try:
             vector = action_from_mapping(action)
         except RejectedAction as exc:
             self._rejections.reject(exc)
             self.backend.hold()
             return self.backend.targets()
+        probe, needle = Pose(vector[:3], vector[3:7]), Pose(vector[7:10], vector[10:])
+        if self.sensor_faults.holds_needle:
+            needle = self.backend.targets()[1]
         try:
-            return self.backend.send(Pose(vector[:3], vector[3:7]), Pose(vector[7:10], vector[10:]))
+            return self.backend.send(probe, needle)
         except ValueError as exc:  # the command path's own refusal (`FollowerBackend.send`)
             self._rejections.reject(exc)
             return self.backend.targets()

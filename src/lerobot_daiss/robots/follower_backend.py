@@ -38,6 +38,13 @@ class FollowerFrame(NamedTuple):
     episode_start: int = 0
     """Episode starts since connect, a restarted episode's too: changes whenever a new
     procedure begins (always 0 on hardware)."""
+    image_frozen: bool = False
+    """The procedure monitor found the ultrasound image frozen (`perception.frozen_image`):
+    the follower holds the needle arm while it lasts."""
+    sensor_error: str | None = None
+    """Why this frame is degraded: a camera failed to deliver (its last image stands in;
+    the state is measured, phase and plan are the monitor's last). The follower then holds
+    both arms until the next episode."""
 
 
 class FollowerBackend(ABC):

@@ -23,6 +23,13 @@ it ran frames (a re-recorded episode) starts its seed afresh. Without announceme
 episode. When an episode ends (the next one starts, or the follower disconnects), the log
 gives its seed, its frames and how far the needle tip ended from the lesion centre (ground
 truth, never given to a policy).
+
+A camera that fails mid-episode (a render that raises: MuJoCo's GL context lost, or a fault
+injected by ``daiss-fault-eval``) does not end the loop: the frame is degraded — the
+episode's last images stand in, the state holds the measured poses and joints with the
+monitor's last phase and plan — and names the error in ``sensor_error``, on which the
+follower holds both arms (`sensor_faults`). A camera failing at an episode's first frame
+raises: no episode starts without its cameras.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lerobot_daiss import features
 from lerobot_daiss.control.calibration import BaseToBaseCalibration
 from lerobot_daiss.geometry import Pose
 from lerobot_daiss.robots.config_sim_follower_backend import SimFollowerConfig
@@ -40,7 +48,7 @@ from lerobot_daiss.robots.follower_backend import FollowerBackend, FollowerFrame
 from lerobot_daiss.robots.simulated_cadence import SlowLoopNotice
 from lerobot_daiss.sim.calibration_rig import calibrate_in_sim
 from lerobot_daiss.sim.config_simulation import MAX_SEED
-from lerobot_daiss.sim.simulation import HOLD_ACTION, DaissSimulation
+from lerobot_daiss.sim.simulation import HOLD_ACTION, DaissSimulation, Observation
 
 logger = logging.getLogger(__name__)
 
@@ -71,6 +79,9 @@ class SimFollowerBackend(FollowerBackend):
         self.episode_start = 0
         """Episode starts since connect (a restarted episode's too)."""
         self._frames = 0
+        self._last_observation: Observation | None = None
+        """This episode's latest complete observation (its images stand in for a failed
+        camera's)."""
         self._announcements: EpisodeAnnouncements | None = None
         self._slow_loop_notice: SlowLoopNotice | None = None
 
@@ -115,8 +126,8 @@ class SimFollowerBackend(FollowerBackend):
         """The current episode from its start: its seed's scene, no frame run, a new start
         for the leader to notice."""
         self.episode_start += 1
-        self.sim.reset(self.seed)
         self._frames = 0
+        self._last_observation = self.sim.reset(self.seed)
 
     def outcome(self) -> EpisodeOutcome:
         """The current episode so far."""
@@ -152,7 +163,12 @@ class SimFollowerBackend(FollowerBackend):
         announced = self._announcements.take()
         if announced is not None:
             self.start_episode(announced)
-        obs = self.sim.observe()
+        error = None
+        try:
+            obs = self._last_observation = self.sim.observe()
+        except Exception as exc:  # a camera failed to render: a degraded frame (module doc)
+            error = f"{type(exc).__name__}: {exc}"
+            obs = self._degraded_observation()
         probe, needle = self.sim.measured_tool_poses()
         return FollowerFrame(
             obs.images,
@@ -163,7 +179,25 @@ class SimFollowerBackend(FollowerBackend):
             self.sim.time_s,
             obs,
             self.episode_start,
+            self.sim.monitor.image_frozen,
+            error,
         )
+
+    def _degraded_observation(self) -> Observation:
+        """This frame without new images: the episode's last ones, the measured poses and
+        joints, the monitor's last phase and plan."""
+        sim, last = self.sim, self._last_observation
+        probe, needle = sim.measured_tool_poses()
+        phase, plan = sim.monitor.tracker.phase, sim.monitor.planner.plan()
+        state = features.state_vector(
+            probe.as_vector(),
+            needle.as_vector(),
+            sim.scene.joint_positions("probe"),
+            sim.scene.joint_positions("needle"),
+            phase,
+            plan.as_vector(),
+        )
+        return Observation(last.images, state, phase, plan, last.ultrasound)
 
     def send(self, probe: Pose, needle: Pose) -> tuple[Pose, Pose]:
         action = np.concatenate((probe.as_vector(), needle.as_vector()))

@@ -4,7 +4,8 @@
 tracker with the scripted clinician, or a replayed log), runs docking / hold / clutch per
 tool (`ArmEngagement`) and returns the 14 follower targets through each arm's absolute
 `ReferenceMapping`, each arm in its own base frame. A missing, NaN or stale tool, and an
-unhealthy or silent tracker, hold that arm on its last target.
+unhealthy or silent tracker, hold that arm on its last target; each onset of a hold is one
+log line (`hold_log`, rate-limited: a flickering tool gives a few lines, not one a frame).
 
 The zero-reference comes from the follower: the leader reads the connected
 `DaissFollower` of the same process (`follower_link`), which LeRobot's loops observe
@@ -26,6 +27,7 @@ from lerobot_daiss.control.reference_mapping import ReferenceMapping
 from lerobot_daiss.robots import follower_link
 from lerobot_daiss.teleoperators.config_daiss_leader import TOOL_NAMES, DaissLeaderConfig
 from lerobot_daiss.teleoperators.engagement import ArmEngagement, EngagementState
+from lerobot_daiss.teleoperators.hold_log import HoldLog
 from lerobot_daiss.teleoperators.ndi_tracker import NO_SAMPLE, TrackerReading
 from lerobot_daiss.teleoperators.tracker_log import ReplayTracker, TrackerLogWriter
 
@@ -58,6 +60,8 @@ class DaissLeader(Teleoperator):
         """The follower's episode start this leader has set up for (`FollowerSnapshot`)."""
         self._healthy = True
         self.last_reading: TrackerReading | None = None
+        self.hold_log = HoldLog(logger, str(self))
+        """Hold onsets of both arms (counted, logged once per onset)."""
 
     @cached_property
     def action_features(self) -> dict:
@@ -70,6 +74,12 @@ class DaissLeader(Teleoperator):
     @property
     def is_connected(self) -> bool:
         return self._source is not None
+
+    @property
+    def source(self):
+        """Where tracker readings come from while connected: the `NDITrackerReader`, the
+        `SimulatedOperator` (its ``tracker``) or the `ReplayTracker`; None otherwise."""
+        return self._source
 
     @property
     def is_calibrated(self) -> bool:
@@ -130,15 +140,26 @@ class DaissLeader(Teleoperator):
             self._log.write(now_s, reading)
         if reading.healthy != self._healthy:
             self._healthy = reading.healthy
-            log = logger.info if reading.healthy else logger.warning
-            log("%s: tracker %s", self, "healthy again" if reading.healthy else reading.error)
+            if reading.healthy:
+                logger.info("%s: tracker healthy again", self)
+            else:
+                logger.warning(
+                    "%s: tracker %s: both arms hold their last targets", self, reading.error
+                )
         targets = {}
+        onsets = {}
         for name, follower_target in (
             ("probe", snapshot.probe_target),
             ("needle", snapshot.needle_target),
         ):
             tool = reading.tools.get(name, NO_SAMPLE) if reading.healthy else NO_SAMPLE
-            targets[name] = self.arms[name].update(tool, now_s, follower_target)
+            arm = self.arms[name]
+            before = arm.hold_onsets
+            targets[name] = arm.update(tool, now_s, follower_target)
+            if arm.hold_onsets != before:
+                onsets[name] = arm.hold_reason
+        if reading.healthy:  # an unhealthy tracker has its own line above
+            self.hold_log.note(now_s, onsets)
         values = [*targets["probe"].as_vector(), *targets["needle"].as_vector()]
         return dict(zip(features.action_names(), map(float, values), strict=True))
 

@@ -140,7 +140,13 @@ class FrankaFollowerBackend(FollowerBackend):
             dt,
         )
         return FollowerFrame(
-            images, state, states["probe"].tool_tip, states["needle"].tool_tip, self.episode, now
+            images,
+            state,
+            states["probe"].tool_tip,
+            states["needle"].tool_tip,
+            self.episode,
+            now,
+            image_frozen=self.monitor.image_frozen,
         )
 
     def send(self, probe: Pose, needle: Pose) -> tuple[Pose, Pose]:
