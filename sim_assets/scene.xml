@@ -56,12 +56,17 @@
       <!-- The gel's give under the probe: the block rides on a vertical spring, 4 N per mm
            of indentation (MuJoCo's soft contacts are mass-normalised, so a joint spring is
            the way to get a stiffness in N/m that does not depend on the arm's pose). The
-           probe-gel contact itself is stiff. -->
+           probe-gel contact itself is stiff, and frictionless (condim 1): the coupling gel
+           lubricates the face. With friction (it was 0.2, pyramidal cone) the face stuck and
+           slipped as the probe swept, and since MuJoCo regularises a pyramid's edge rows by
+           2 mu^2 the contact was ~12x harder than its solref: it resolved to ~1 um of
+           penetration and let go for a physics step every few steps (0 N on ~10 % of
+           pressed frames). The geom's priority makes its contact parameters the pair's. -->
       <body name="phantom_gel" gravcomp="1">
         <joint name="phantom_indentation" type="slide" axis="0 0 1" range="-0.01 0.01"
                stiffness="4000" damping="100"/>
         <geom name="phantom" type="box" pos="0 0 -0.035" size="0.06 0.05 0.035" material="gel"
-              contype="1" conaffinity="0" priority="1" friction="0.2 0.005 0.0001"
+              contype="1" conaffinity="0" priority="1" condim="1"
               solref="0.005 1"/>
       </body>
     </body>

@@ -6,8 +6,9 @@ targets need no transform). One tick of the controller, at ``control_rate_hz``:
 
 1. per arm, one ``mink.solve_ik`` QP (solver ``daqp``): a ``FrameTask`` on the tool-tip
    site, a low-cost ``PostureTask`` towards the ready pose for the redundant (null-space)
-   direction, ``ConfigurationLimit`` (joint limits) and ``VelocityLimit`` (Franka's
-   published joint speed limits);
+   direction, ``ConfigurationLimit`` (joint limits) and ``VelocityLimit``
+   (`IK_JOINT_SPEED`, below Franka's published joint speed limits: one 15 Hz frame moves
+   a joint by at most `IK_JOINT_SPEED` / 15 Hz = 0.1 rad);
 2. the velocity is integrated over the tick in the controller's own IK configuration
    (open loop: the IK state is not reset to the measured joints, so a held target
    converges exactly and servo lag does not wind up);
@@ -41,6 +42,25 @@ JOINT_SPEED_LIMITS = {
 }
 """Franka's published maximum joint speeds (rad/s)."""
 
+IK_JOINT_SPEED = 1.5
+"""Joint speed cap (rad/s) of the IK, every joint of both arms: 69 % of the slowest
+published Franka joint speed (Panda joints 1-4, 2.175 rad/s).
+
+At Franka's full speeds a joint could move 0.145-0.35 rad in one 15 Hz frame. When a joint
+reaches its limit while the tool is turning (e.g. Panda joint 6 as the needle tilts to
+30 deg from the Panda side), the task falls on joints with less leverage for that rotation,
+and at full speed they swung 0.4 rad in three frames (joints 1, 3, 7). With the cap a
+frame moves a joint by at most 0.1 rad and the arm lags its target instead; the scripted
+clinician's fastest turns (needle alignment, up to 1.9 rad/s at the Panda's wrist) lag
+by a few mm for a moment."""
+
+
+def ik_joint_speeds(robot: str) -> np.ndarray:
+    """Per-joint speed limits (rad/s) the IK enforces for ``robot`` (``"fr3"``/``"panda"``):
+    Franka's published limits, capped at `IK_JOINT_SPEED`."""
+    return np.minimum(np.asarray(JOINT_SPEED_LIMITS[robot], dtype=float), IK_JOINT_SPEED)
+
+
 POSTURE_COST = 1e-3
 """Cost of the ready-pose posture task relative to the tool-tip task (cost 1 per m, rad).
 
@@ -63,7 +83,7 @@ class _ArmIK:
         )
         self.posture_task = mink.PostureTask(model, cost=POSTURE_COST)
         self.posture_task.set_target(np.array(spec.ready_q))
-        speeds = JOINT_SPEED_LIMITS[spec.robot]
+        speeds = ik_joint_speeds(spec.robot)
         self.limits = [
             mink.ConfigurationLimit(model),
             mink.VelocityLimit(model, {f"joint{i + 1}": speeds[i] for i in range(N_ARM_JOINTS)}),
