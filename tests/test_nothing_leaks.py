@@ -220,9 +220,8 @@ def test_the_live_view_listens_on_the_address_named():
     assert addresses(sockets) == {OTHER_ADDRESS}, sockets
 
 
-def test_daiss_viz_web_serves_on_loopback_only(tmp_path):
-    """``daiss-viz --web`` on a small dataset, as a user runs it (ports free, address its
-    own): the viewer it starts listens on loopback only, and stops with it."""
+def daiss_viz_web_command(tmp_path: Path, web: int, grpc: int) -> list[str]:
+    """``daiss-viz --web`` on a one-episode synthetic dataset, on the ports given."""
     from lerobot_daiss.testing.synthetic_dataset import DEFAULT_REPO_ID, make_synthetic_dataset
 
     root = make_synthetic_dataset(
@@ -232,12 +231,18 @@ def test_daiss_viz_web_serves_on_loopback_only(tmp_path):
         image_shape=(24, 32),
         ultrasound_shape=(32, 32),
     )
-    web, grpc = two_free_ports()
-    command = [
+    return [
         *(sys.executable, "-m", "lerobot_daiss.viz.dataset_viz"),
         *("--repo-id", DEFAULT_REPO_ID, "--root", str(root), "--episode-index", "0"),
         *("--web", "--web-port", str(web), "--grpc-port", str(grpc)),
     ]
+
+
+def test_daiss_viz_web_serves_on_loopback_only(tmp_path):
+    """``daiss-viz --web`` on a small dataset, as a user runs it (ports free, address its
+    own): the viewer it starts listens on loopback only, and stops with it."""
+    web, grpc = two_free_ports()
+    command = daiss_viz_web_command(tmp_path, web, grpc)
     viz = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
         sockets = listening_when_up(viz.pid, {web, grpc}, wait_s=120.0)
@@ -255,21 +260,8 @@ def test_daiss_viz_web_stopped_as_its_viewer_starts_leaves_no_viewer(tmp_path):
     """A SIGTERM that reaches ``daiss-viz --web`` the moment its viewer process exists (before
     the viewer listens) still stops the viewer: the handler is in place before the viewer
     starts."""
-    from lerobot_daiss.testing.synthetic_dataset import DEFAULT_REPO_ID, make_synthetic_dataset
-
-    root = make_synthetic_dataset(
-        tmp_path / "ds",
-        n_episodes=1,
-        episode_len=8,
-        image_shape=(24, 32),
-        ultrasound_shape=(32, 32),
-    )
     web, grpc = two_free_ports()
-    command = [
-        *(sys.executable, "-m", "lerobot_daiss.viz.dataset_viz"),
-        *("--repo-id", DEFAULT_REPO_ID, "--root", str(root), "--episode-index", "0"),
-        *("--web", "--web-port", str(web), "--grpc-port", str(grpc)),
-    ]
+    command = daiss_viz_web_command(tmp_path, web, grpc)
     viz = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.monotonic() + START_TIMEOUT_S
     viewers = []

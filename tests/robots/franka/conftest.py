@@ -8,72 +8,25 @@ home posture.
 
 from __future__ import annotations
 
-import os
 import signal
 import socket
-import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
 from arm_checks import SIM_HOST, fr3_config
 
+from lerobot_daiss.evaluation.faults.franky_sim import FCI_PORT
+from lerobot_daiss.evaluation.faults.franky_sim import FrankySimServer as FaultEvalServer
 from lerobot_daiss.robots.franka.franky_driver import FrankyArmDriver
 
-FCI_PORT = 1337
-SERVER_START_TIMEOUT = 60.0
-"""Seconds for a franky-sim server to start serving (MuJoCo and pinocchio load first)."""
-SERVING_LINE = b"Press Ctrl+C"
-"""franky-sim prints this when its loop starts; its port opens earlier, when nothing answers."""
 
-
-def port_listening(host: str, port: int = FCI_PORT) -> bool:
-    """True if a server listens on ``host:port``, found by failing to bind it: a test
-    connection would take franky-sim's only backlog slot and stall the next client."""
-    with socket.socket() as probe:
-        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            probe.bind((host, port))
-        except OSError:
-            return True
-    return False
-
-
-class FrankySimServer:
-    """One ``franky-sim -s mujoco --hostname <host>`` subprocess, logging to ``log_path``."""
+class FrankySimServer(FaultEvalServer):
+    """`daiss-fault-eval`'s franky-sim child process, which the tests can also freeze."""
 
     def __init__(self, host: str, log_path: Path):
-        self.host = host
-        self.log_path = log_path
-        self.process: subprocess.Popen | None = None
+        super().__init__(host, log_path)
         self.frozen = False
-
-    def start(self) -> None:
-        if port_listening(self.host):
-            raise RuntimeError(f"something already listens on {self.host}:{FCI_PORT}")
-        with self.log_path.open("wb") as log:
-            self.process = subprocess.Popen(
-                [sys.executable, "-m", "franky_sim.run_server", "-s", "mujoco"]
-                + ["--hostname", self.host],
-                stdout=log,
-                stderr=subprocess.STDOUT,
-                env={**os.environ, "PYTHONUNBUFFERED": "1"},
-            )
-        deadline = time.monotonic() + SERVER_START_TIMEOUT
-        while SERVING_LINE not in self.log_path.read_bytes() or not port_listening(self.host):
-            if self.process.poll() is not None or time.monotonic() > deadline:
-                self.stop()
-                raise RuntimeError(
-                    f"franky-sim on {self.host} did not start:\n{self.log_path.read_text()}"
-                )
-            time.sleep(0.05)
-
-    def kill(self) -> None:
-        """SIGKILL: the server dies; the kernel closes its sockets, so the client's TCP
-        connection is reset at once."""
-        self.process.send_signal(signal.SIGKILL)
-        self.process.wait(timeout=10)
 
     def freeze(self) -> None:
         """SIGSTOP: the server falls silent with its sockets open, as after a pulled cable."""
@@ -81,16 +34,10 @@ class FrankySimServer:
         self.frozen = True
 
     def stop(self) -> None:
-        if self.process is None or self.process.poll() is not None:
+        if self.frozen and self.process is not None and self.process.poll() is None:
+            self.kill()  # a stopped process does not act on SIGTERM
             return
-        if self.frozen:
-            self.kill()
-            return
-        self.process.terminate()
-        try:
-            self.process.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            self.kill()
+        super().stop()
 
 
 @pytest.fixture

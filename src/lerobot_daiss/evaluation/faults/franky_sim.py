@@ -38,7 +38,7 @@ def franky_sim_missing() -> str | None:
     return None
 
 
-def _listening(host: str) -> bool:
+def port_listening(host: str) -> bool:
     """A server listens on ``host:1337`` (found by failing to bind it: a test connection
     would take franky-sim's only backlog slot)."""
     with socket.socket() as probe:
@@ -60,7 +60,7 @@ class FrankySimServer:
 
     def launch(self) -> None:
         """Start the process (`wait_serving` waits for it)."""
-        if _listening(self.host):
+        if port_listening(self.host):
             raise RuntimeError(f"something already listens on {self.host}:{FCI_PORT}")
         with self.log_path.open("wb") as log:
             self.process = subprocess.Popen(
@@ -71,9 +71,14 @@ class FrankySimServer:
                 env={**os.environ, "PYTHONUNBUFFERED": "1"},
             )
 
+    def start(self) -> None:
+        """`launch`, then `wait_serving`."""
+        self.launch()
+        self.wait_serving()
+
     def wait_serving(self) -> None:
         deadline = time.monotonic() + START_TIMEOUT_S
-        while SERVING_LINE not in self.log_path.read_bytes() or not _listening(self.host):
+        while SERVING_LINE not in self.log_path.read_bytes() or not port_listening(self.host):
             if self.process.poll() is not None or time.monotonic() > deadline:
                 self.stop()
                 raise RuntimeError(
