@@ -310,6 +310,7 @@ def test_rrd_dir_needs_the_envs_in_this_process(tiny_checkpoint, tmp_path):
             str(BIN / "daiss-eval"),
             f"--policy.path={tiny_checkpoint}",
             "--env.type=daiss",
+            *(f"--env.sim.{name}={value}" for name, value in SMALL_IMAGES.items()),
             "--eval.n_episodes=2",
             "--eval.batch_size=2",
             f"--output_dir={tmp_path / 'eval'}",

@@ -70,5 +70,5 @@ def check_inputs(
             f"the checkpoint does not fit {source}: "
             + "; ".join(problems)
             + ". Use a checkpoint trained on the same cameras and state layout, or retrain "
-            "(PhaseACT: --policy.cameras names the external cameras it reads)."
+            "(PhaseACT: --policy.external_cameras names the external cameras it reads)."
         )
