@@ -105,6 +105,38 @@ def test_moving_probe_is_not_a_stable_view():
     assert set(run(tracker, jittery)) == {Phase.ANATOMICAL_SCANNING}
 
 
+def probe_path(velocity, noise_m, n_frames, seed=0):
+    """Probe poses moving at ``velocity`` (m/s, 3,) with Gaussian jitter of ``noise_m`` per
+    axis and frame (the tracker's noise that a follower arm tracks)."""
+    rng = np.random.default_rng(seed)
+    steps = np.arange(n_frames)[:, None] * DT * np.asarray(velocity, float)
+    jitter = rng.normal(0.0, noise_m, (n_frames, 3))
+    return [Pose(PROBE.position + d, DOWN) for d in steps + jitter]
+
+
+def test_a_held_probe_jittering_like_the_tracker_is_a_stable_view():
+    """A held probe with 0.15 mm of jitter per axis and frame: a one-frame difference is
+    0.15·√2·√3 ≈ 0.37 mm in 3-D, 5.5 mm/s at 15 Hz, above the 4 mm/s limit on most frames,
+    so a one-frame speed would never give 5 stable frames in a row. Over the 5-frame window
+    the net speed is ≈ 0.37 mm / 0.33 s ≈ 1.1 mm/s. A probe still sweeping at 10 mm/s with
+    the same jitter (net ≈ 10 mm/s) is not accepted."""
+    frames_needed = PhaseTrackerConfig().view_frames
+    held = probe_path([0.0, 0.0, 0.0], 0.15e-3, 40)
+    positions = np.array([p.position for p in held])
+    one_frame = np.linalg.norm(np.diff(positions, axis=0), axis=1) / DT
+    assert np.mean(one_frame > PhaseTrackerConfig().max_probe_speed) > 0.5
+    tracker = PhaseTracker()
+    run(tracker, [(features(), PROBE, far_needle())] * 3)
+    phases = run(tracker, [(features(target_at=(0.0, 0.03)), p, far_needle()) for p in held])
+    assert Phase.NEEDLE_ALIGNMENT in phases[: 3 * frames_needed]
+
+    tracker.reset()
+    run(tracker, [(features(), PROBE, far_needle())] * 3)
+    sweeping = probe_path([0.0, 0.01, 0.0], 0.15e-3, 40)
+    phases = run(tracker, [(features(target_at=(0.0, 0.03)), p, far_needle()) for p in sweeping])
+    assert set(phases) == {Phase.ANATOMICAL_SCANNING}
+
+
 def test_an_off_centre_target_is_not_the_target_plane():
     """A target 3 mm off the centre line is not accepted (the needle's entry would come 3 mm
     closer to the probe housing); within 1.5 mm it is."""

@@ -49,7 +49,10 @@ class PhaseTrackerConfig:
     the entry ``entry_clearance`` from the target's line, so a target this far off centre
     towards the needle's side brings the entry this much closer to the probe housing."""
     max_probe_speed: float = 0.004
-    """Probe tool-tip speed (m/s) below which the view counts as stable."""
+    """Probe tool-tip speed (m/s) below which the view counts as stable: its net speed over
+    the last ``view_frames`` frames (start to end displacement over the time between), so
+    the tracker's and the arm's frame-to-frame jitter (0.1–0.3 mm a frame, 2–5 mm/s as a
+    one-frame difference at 15 Hz) averages out while a probe still sweeping does not."""
     max_target_jitter: float = 0.0015
     """Target centroid motion between frames (m) below which the view counts as stable."""
     alignment_frames: int = 3
@@ -89,7 +92,12 @@ class PhaseTracker:
         """Back to PROBE_POSITIONING (the start command of an episode)."""
         self.phase = Phase.PROBE_POSITIONING
         self._streak = 0
-        self._last_probe_position: np.ndarray | None = None
+        n = self.config.view_frames + 1
+        self._probe_history = np.zeros((n, 3))
+        """The probe positions of the last ``view_frames + 1`` frames (ring buffer, m)."""
+        self._dt_history = np.zeros(n)
+        """The time before each of those frames (s)."""
+        self._frames_seen = 0
         self._last_target: tuple[float, float] | None = None
 
     def update(
@@ -108,8 +116,11 @@ class PhaseTracker:
         """
         if not dt > 0:
             raise ValueError(f"dt must be a positive number of seconds, got {dt}")
-        condition = self._next_condition(features, probe, needle, np.asarray(entry, float), dt)
-        self._last_probe_position = np.asarray(probe.position, float).copy()
+        slot = self._frames_seen % len(self._dt_history)
+        self._probe_history[slot] = probe.position
+        self._dt_history[slot] = dt
+        self._frames_seen += 1
+        condition = self._next_condition(features, probe, needle, np.asarray(entry, float))
         self._last_target = features.target.centroid if features.target.visible else None
         if condition is None:
             return self.phase
@@ -128,24 +139,35 @@ class PhaseTracker:
         c = self.config
         return (c.contact_frames, c.view_frames, c.alignment_frames)[self.phase]
 
-    def _next_condition(self, features, probe, needle, entry, dt) -> bool | None:
+    def _next_condition(self, features, probe, needle, entry) -> bool | None:
         """Whether the condition to leave the current phase holds (None: final phase)."""
         if self.phase == Phase.PROBE_POSITIONING:
             return features.contact.in_contact
         if self.phase == Phase.ANATOMICAL_SCANNING:
-            return features.contact.in_contact and self._view_is_stable(features, probe, dt)
+            return features.contact.in_contact and self._view_is_stable(features)
         if self.phase == Phase.NEEDLE_ALIGNMENT:
             return features.contact.in_contact and self._needle_converged(probe, needle, entry)
         return None
 
-    def _view_is_stable(self, features: UltrasoundFeatures, probe: Pose, dt: float) -> bool:
+    def _probe_speed(self) -> float:
+        """The probe's net speed (m/s) over the last ``view_frames`` frames (fewer just
+        after a reset), from the oldest position kept to this frame's."""
+        n = len(self._dt_history)
+        span = min(self._frames_seen, n) - 1
+        newest = (self._frames_seen - 1) % n
+        oldest = (self._frames_seen - 1 - span) % n
+        elapsed = sum(self._dt_history[(newest - k) % n] for k in range(span))
+        displacement = self._probe_history[newest] - self._probe_history[oldest]
+        return float(np.linalg.norm(displacement) / elapsed)
+
+    def _view_is_stable(self, features: UltrasoundFeatures) -> bool:
         c = self.config
         target = features.target
         if not target.visible or abs(target.centroid[0]) > c.max_target_offset:
             return False
-        if self._last_probe_position is None or self._last_target is None:
+        if self._frames_seen < 2 or self._last_target is None:
             return False
-        speed = np.linalg.norm(np.asarray(probe.position) - self._last_probe_position) / dt
+        speed = self._probe_speed()
         jitter = np.hypot(
             target.centroid[0] - self._last_target[0], target.centroid[1] - self._last_target[1]
         )
