@@ -97,3 +97,19 @@ def test_frozen_image_settings_parse_into_the_monitor_config():
     config = draccus.parse(MonitorConfig, args=["--frozen_image.frozen_frames=5"])
     assert config.frozen_image.frozen_frames == 5
     assert ProcedureMonitor(SIMULATOR.geometry, config).frozen_image.config.frozen_frames == 5
+
+
+def test_the_tracker_is_given_the_time_since_its_last_observation(monkeypatch):
+    """A repeated frame is no observation, but its time passes: the next live frame's
+    tracker update gets both frames' time, so a probe speed over it is not doubled."""
+    m = monitor()
+    given = []
+    update_tracker = m.tracker.update
+    monkeypatch.setattr(
+        m.tracker, "update", lambda *args: given.append(args[-1]) or update_tracker(*args)
+    )
+    live = SIMULATOR.render(BEAM_DOWN, probe_at(0), True)
+    update(m, live, probe_at(0))
+    update(m, live, probe_at(1))  # the same frame again: not passed to the tracker
+    update(m, SIMULATOR.render(BEAM_DOWN, probe_at(2), True), probe_at(2))
+    assert given == [DT, 2 * DT]

@@ -69,6 +69,9 @@ class ProcedureMonitor:
         self.planner: NeedlePlanner | None = None
         self.frozen_image = FrozenImageDetector(self.config.frozen_image)
         self._fr3_T_panda = np.eye(4)
+        self._since_observation = 0.0
+        """Time (s) since the last new observation the tracker took: repeated frames in
+        between add theirs, so its speeds are over the time the probe really had."""
 
     def reset(self, prior_target, surface_height: float, fr3_T_panda: np.ndarray) -> None:
         """Start an episode.
@@ -84,6 +87,7 @@ class ProcedureMonitor:
             self.planner.reset(prior_target, surface_height)
         self.tracker.reset()
         self.frozen_image.reset()
+        self._since_observation = 0.0
 
     @property
     def image_frozen(self) -> bool:
@@ -109,12 +113,16 @@ class ProcedureMonitor:
         (s)."""
         if self.planner is None:
             raise RuntimeError("ProcedureMonitor.update before reset()")
+        if not dt > 0:
+            raise ValueError(f"dt must be a positive number of seconds, got {dt}")
         needle_fr3 = self.needle_in_fr3(needle)
         self.frozen_image.update(b_mode, (probe, needle_fr3))
         us = extract_features(b_mode, self.imaging, self.config.detector)
+        self._since_observation += dt
         if self.frozen_image.new_observation:
             plan = self.planner.observe(probe, us.contact.in_contact, us.target)
-            phase = self.tracker.update(us, probe, needle_fr3, plan.entry, dt)
+            phase = self.tracker.update(us, probe, needle_fr3, plan.entry, self._since_observation)
+            self._since_observation = 0.0
         else:  # a repeated frame: nothing new to plan or decide on
             if self.frozen_image.frozen:
                 self.tracker.discard_streak()
