@@ -40,8 +40,8 @@ def write_calibration(directory, robot_id="daiss"):
 
 def franka_config(tmp_path):
     cameras = {
-        "ultrasound": FrameSourceCameraConfig(pattern=0, width=64, height=48, fps=30),
-        "overhead": FrameSourceCameraConfig(pattern=1, width=32, height=24, fps=30),
+        "ultrasound": FrameSourceCameraConfig(grey=0, width=64, height=48, fps=30),
+        "overhead": FrameSourceCameraConfig(grey=1, width=32, height=24, fps=30),
     }
     return DaissFollowerConfig(
         backend="franka",
