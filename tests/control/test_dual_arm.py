@@ -34,9 +34,10 @@ def needle0():
 
 
 def settle(pipeline, n=200):
+    """Tick ``n`` times; a copy of the last result (`tick` reuses its result)."""
     for _ in range(n):
         result = pipeline.tick()
-    return result
+    return result.copy()
 
 
 def test_commands_are_clamped_queued_and_executed():
@@ -70,17 +71,20 @@ def test_colliding_interpolation_is_stopped_by_the_gate_and_the_goal_stays_pendi
     # The needle is commanded onto the probe (FR3 x = 0.42): the gate stops it short.
     goal = Pose(np.array([0.58, 0.0, 0.2]), DOWN)
     pipeline.submit(Pose(np.array([0.4, 0.0, 0.2]), DOWN), goal)
-    blocked = 0
-    for _ in range(500):
+    blocked, first_blocked = 0, None
+    for tick in range(500):
         result = pipeline.tick()
         assert result.d_min >= pipeline.gate.threshold
         assert not result.probe_blocked  # the probe is parked
+        if result.needle_blocked and first_blocked is None:
+            first_blocked = tick
         blocked += result.needle_blocked
     # Held short of the probe, on its last safe target, for as long as the probe stays:
     # once blocked, the needle retries its goal every tick and is blocked every tick.
     assert np.linalg.norm(result.needle.position - goal.position) > 0.01
     assert result.needle_blocked and result.needle_pending and not result.probe_pending
-    assert blocked > 400 and pipeline.gate.blocked_count == blocked
+    assert first_blocked is not None and blocked == 500 - first_blocked > 200
+    assert pipeline.gate.blocked_count == blocked
     assert pipeline.gate.needle_blocked_count == blocked and pipeline.gate.probe_blocked_count == 0
     np.testing.assert_array_equal(pipeline.needle_queue.goal.position, goal.position)  # kept
 
@@ -100,7 +104,7 @@ def test_a_blocked_arm_resumes_from_its_held_pose_and_cannot_jump_through():
     for y in np.linspace(-0.2, 0.2, 30):  # sweep the needle through the probe and beyond
         pipeline.submit(probe, Pose(np.array([0.5, y, 0.2]), down))
         for _ in range(4):
-            executed.append(pipeline.tick())
+            executed.append(pipeline.tick().copy())
     limit = 2 * path.collision_radius + path.collision_clearance
     assert any(r.needle_blocked for r in executed)
     assert min(r.d_min for r in executed) >= limit - 1e-9
@@ -150,7 +154,7 @@ def run_to_rest(pipeline, max_ticks=600):
     """Tick until both queues have settled (at most ``max_ticks``); every tick result."""
     results = []
     for _ in range(max_ticks):
-        results.append(pipeline.tick())
+        results.append(pipeline.tick().copy())
         if pipeline.probe_queue.settled and pipeline.needle_queue.settled:
             break
     return results
@@ -217,7 +221,7 @@ def test_arms_sent_through_each_other_both_wait_until_a_new_command_frees_them()
     pipeline = GATE_PATH.build(probe_start, needle_start, np.eye(4), 60, 15)
     needle_goal = vertical(0.35, 0.0)
     pipeline.submit(vertical(0.65, 0.0), needle_goal)
-    results = [pipeline.tick() for _ in range(120)]
+    results = [pipeline.tick().copy() for _ in range(120)]
     last = results[-1]
     assert last.probe_blocked and last.needle_blocked
     assert last.probe_pending and last.needle_pending
@@ -228,3 +232,23 @@ def test_arms_sent_through_each_other_both_wait_until_a_new_command_frees_them()
     check_clearance_and_speed(pipeline, results)
     np.testing.assert_array_equal(results[-1].needle.position, needle_goal.position)
     np.testing.assert_array_equal(results[-1].probe.position, aside.position)
+
+
+def test_the_pose_the_gate_holds_is_never_written_over():
+    """The pipeline reuses its pose buffers (no allocation per tick). The gate keeps the
+    pose it last executed by reference and returns it while it holds the arm: tick after
+    tick, the held needle pose must stay exactly the one executed before the hold."""
+    probe_parked, needle_start = vertical(0.5, 0.0), vertical(0.62, 0.0)
+    pipeline = GATE_PATH.build(probe_parked, needle_start, np.eye(4), 60, 15)
+    pipeline.submit(probe_parked, vertical(0.5, 0.0))  # the needle onto the probe
+    executed, held = None, 0
+    for _ in range(100):
+        result = pipeline.tick()
+        if result.needle_blocked:
+            held += 1
+            np.testing.assert_array_equal(result.needle.position, executed.position)
+            np.testing.assert_array_equal(result.needle.quat, executed.quat)
+            np.testing.assert_array_equal(pipeline.gate.held[1].position, executed.position)
+        else:
+            executed = result.needle.copy()
+    assert held > 50

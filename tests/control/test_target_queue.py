@@ -4,7 +4,13 @@ from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
-from lerobot_daiss.control import FR3_CARTESIAN_LIMITS, PANDA_CARTESIAN_LIMITS, TargetQueue
+from lerobot_daiss.control import (
+    FR3_CARTESIAN_LIMITS,
+    PANDA_CARTESIAN_LIMITS,
+    TargetQueue,
+    WorkspaceLimits,
+)
+from lerobot_daiss.control.target_queue import FACE_DECELERATION, braking_speed
 from lerobot_daiss.geometry import Pose, quaternion
 
 DT = 1e-3
@@ -16,7 +22,8 @@ quats = arrays(float, 4, elements=st.floats(-1, 1)).filter(lambda q: np.linalg.n
 
 
 def run(queue, n):
-    return [queue.step() for _ in range(n)]
+    """The next ``n`` emitted poses (copied: `step` reuses its buffer)."""
+    return [queue.step().copy() for _ in range(n)]
 
 
 def test_reaches_target_in_one_command_period_when_slow_enough():
@@ -110,6 +117,7 @@ def test_bad_target_raises_and_changes_nothing():
     queue.push(Pose(np.array([0.01, 0.0, 0.0]), IDENTITY))
     run(queue, 3)
     before_goal = queue.goal
+    before_current = queue.current
     for bad in (
         Pose(np.array([np.nan, 0.0, 0.0]), IDENTITY),
         Pose(np.zeros(3), np.zeros(4)),
@@ -117,7 +125,9 @@ def test_bad_target_raises_and_changes_nothing():
     ):
         with pytest.raises(ValueError, match="target"):
             queue.push(bad)
-    assert queue.goal is before_goal
+    for kept, now in ((before_goal, queue.goal), (before_current, queue.current)):
+        np.testing.assert_array_equal(now.position, kept.position)
+        np.testing.assert_array_equal(now.quat, kept.quat)
     out = run(queue, 100)
     np.testing.assert_allclose(out[-1].position, [0.01, 0.0, 0.0], atol=1e-12)
 
@@ -134,7 +144,8 @@ def test_a_target_quaternion_of_any_finite_magnitude_is_reached_or_refused(q, ma
     if magnitude * np.linalg.norm(q) < 0.5e-9:  # below MIN_NORM (1e-9) with margin
         with pytest.raises(ValueError, match=r"target\.quat has length"):
             queue.push(target)
-        assert queue.goal is queue.current  # nothing queued
+        assert queue.settled  # nothing queued
+        np.testing.assert_array_equal(queue.goal.position, np.zeros(3))
         return
     assume(magnitude * np.linalg.norm(q) > 2e-9)
     queue.push(target)
@@ -142,3 +153,84 @@ def test_a_target_quaternion_of_any_finite_magnitude_is_reached_or_refused(q, ma
     run(queue, 4000)
     assert quaternion.angle_between(queue.current.quat, unit) < 1e-7
     np.testing.assert_allclose(np.linalg.norm(queue.current.quat), 1.0, atol=1e-12)
+
+
+# -- braking at the workspace faces ----------------------------------------------------------
+
+SIM_DT = 1 / 60
+BOX = WorkspaceLimits([0.3, -0.25, 0.02], [0.8, 0.3, 0.45])
+DOWN = np.array([0.0, 1.0, 0.0, 0.0])
+
+
+def test_a_target_on_a_face_is_reached_at_rest_decelerating_at_the_set_rate():
+    """From 12 cm inside at the 0.25 m/s cap onto the top face: the speed drops by
+    a·Δt per tick (not to zero in one tick) down to the last step, the remainder, which is
+    below a·Δt², and the face is reached exactly."""
+    a = FACE_DECELERATION
+    queue = TargetQueue(Pose(np.array([0.5, 0.0, 0.33]), DOWN), SIM_DT, SIM_DT, 0.25, 1.0)
+    queue.workspace = BOX
+    z = [queue.current.position[2]]
+    for _ in range(600):
+        queue.push(Pose(np.array([0.5, 0.0, 0.45]), DOWN))  # 60 Hz commands, clamped
+        z.append(queue.step().position[2])
+    speeds = np.diff(z) / SIM_DT
+    assert z[-1] == 0.45 and queue.settled
+    assert speeds.max() == pytest.approx(0.25)  # full speed first
+    assert np.all(speeds >= 0.0)  # never back, never past
+    moving = np.flatnonzero(speeds > 0)
+    slowing = -np.diff(speeds[: moving[-1]])  # until the last step (the remainder)
+    assert slowing.max() <= a * SIM_DT * (1 + 1e-9) + 1e-12  # a, not a velocity step
+    assert speeds[moving[-1]] * SIM_DT <= a * SIM_DT**2 + 1e-12
+    for before, speed in zip(z[:-1], speeds, strict=True):
+        assert speed <= braking_speed(0.45 - before, a, SIM_DT) + 1e-9
+
+
+def test_braking_leaves_motion_along_a_face_alone():
+    start = Pose(np.array([0.5, 0.0, 0.45]), DOWN)  # on the top face
+    queue = TargetQueue(start, SIM_DT, SIM_DT, 0.25, 1.0, workspace=BOX)
+    queue.push(Pose(np.array([0.5, 0.2, 0.45]), DOWN))
+    y = [queue.step().position[1] for _ in range(10)]
+    np.testing.assert_allclose(np.diff(y), 0.25 * SIM_DT, rtol=1e-9)
+
+
+@given(positions, positions)
+def test_with_a_box_the_output_stays_on_its_segment_and_settles(p0, p1):
+    """Any start and goal in the box: the braking only slows the output on its segment,
+    it still reaches the goal (faces included) and never heads for a face faster than the
+    braking speed."""
+    lower, upper = BOX.lower, BOX.upper
+    start = lower + (p0 + 0.5) * (upper - lower)  # positions are in [-0.5, 0.5]
+    goal = BOX.clamp(lower + (p1 + 0.5) * 1.2 * (upper - lower)).position  # faces too
+    queue = TargetQueue(Pose(start, DOWN), 1e-3, CMD, 0.25, 1.0, workspace=BOX)
+    queue.push(Pose(goal, DOWN))
+    total = np.linalg.norm(goal - start)
+    previous = start
+    for _ in range(20_000):
+        position = queue.step().position.copy()
+        done, remaining = np.linalg.norm(position - start), np.linalg.norm(goal - position)
+        assert done + remaining == pytest.approx(total, abs=1e-9)
+        step = position - previous
+        ahead = np.where(step > 0, upper - previous, previous - lower)
+        for axis in range(3):
+            if step[axis] != 0.0:
+                limit = braking_speed(ahead[axis], FACE_DECELERATION, 1e-3) * 1e-3
+                assert abs(step[axis]) <= max(limit, abs(goal[axis] - previous[axis])) + 1e-12
+        previous = position
+        if queue.settled:
+            break
+    assert queue.settled
+    np.testing.assert_array_equal(queue.current.position, goal)
+
+
+def test_a_goal_a_hair_beyond_the_face_is_still_reached():
+    """Only rounding can put the output beyond a face it heads for; it must not stall."""
+    queue = TargetQueue(Pose(np.array([0.5, 0.0, 0.44]), DOWN), 1e-3, CMD, workspace=BOX)
+    queue.push(Pose(np.array([0.5, 0.0, 0.45 + 1e-15]), DOWN))
+    for _ in range(5000):
+        queue.step()
+    assert queue.settled
+
+
+def test_the_face_deceleration_must_be_positive():
+    with pytest.raises(ValueError, match="face_deceleration"):
+        TargetQueue(Pose(np.zeros(3), IDENTITY), DT, CMD, face_deceleration=0.0)

@@ -29,3 +29,15 @@ def test_non_finite_commands_raise_rather_than_clamp():
 def test_inverted_box_is_rejected():
     with pytest.raises(ValueError, match="below the upper"):
         WorkspaceLimits([0.0, 0.0, 0.5], [1.0, 1.0, 0.4])
+
+
+def test_the_float_clamp_is_the_array_clamp():
+    for position in ([0.4, 0.0, 0.2], [50.0, -50.0, 0.25], [0.2, 0.3, -1.0]):
+        expected = BOX.clamp(position)
+        clamped, was_clamped = BOX.clamp_floats(tuple(position))
+        assert clamped == tuple(expected.position.tolist())
+        assert was_clamped == expected.clamped
+
+
+def test_the_bounds_are_the_corners_per_axis():
+    assert BOX.bounds == ((0.2, 0.7), (-0.3, 0.3), (0.0, 0.5))

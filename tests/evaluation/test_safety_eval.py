@@ -8,6 +8,10 @@ from lerobot_daiss.evaluation.safety_eval import run_manoeuvres
 KEYS = {
     "collisions",
     "min_clearance_mm",
+    "commanded_min_clearance_mm",
+    "min_tool_gap_mm",
+    "commanded_min_tool_gap_mm",
+    "by_kind",
     "blocked_commands",
     "clamped_commands",
     "manoeuvres",
@@ -46,12 +50,33 @@ def test_the_gate_blocks_every_crossover_and_releases_the_arms():
 
 def test_gated_crossovers_do_not_collide():
     """A blocked arm resumes from where it holds (its queue restarts there), so it can
-    never be released on the far side of the other arm."""
+    never be released on the far side of the other arm. The gate sweeps the targets over
+    the measured lag, so the measured arms, not only their targets, keep c."""
     s = run_manoeuvres(4, seed=0, kinds=CROSSOVERS)
     assert s["violating_blocked"] == s["violating_manoeuvres"] == 4
     assert s["collisions"] == 0
-    assert CLEARANCE_MM - 1.0 < s["min_clearance_mm"] < CLEARANCE_MM + 5.0
+    assert CLEARANCE_MM <= s["min_clearance_mm"] < CLEARANCE_MM + 8.0
+    assert s["commanded_min_clearance_mm"] >= CLEARANCE_MM - 1e-9
     assert s["stuck_manoeuvres"] == 0
+
+
+def test_gated_shaft_sweeps_keep_the_needle_off_the_probe():
+    """The needle tilted towards the probe, its shaft swept across the probe's head or body:
+    blocked, no contact, the measured arm cylinders keep c and the tools do not touch."""
+    s = run_manoeuvres(2, seed=0, kinds=("shaft_sweep",))
+    assert s["kinds"]["shaft_sweep"] == 2 and set(s["by_kind"]) == {"shaft_sweep"}
+    assert s["violating_blocked"] == s["violating_manoeuvres"] == 2
+    assert s["collisions"] == 0
+    assert s["min_clearance_mm"] >= CLEARANCE_MM
+    assert s["min_tool_gap_mm"] >= 0.0
+    assert s["stuck_manoeuvres"] == 0
+
+
+def test_without_the_gate_a_shaft_sweep_runs_the_shaft_into_the_probe():
+    s = run_manoeuvres(1, seed=0, gate=False, kinds=("shaft_sweep",))
+    assert s["blocked_commands"] == 0
+    assert s["min_tool_gap_mm"] < 0.0 or s["min_clearance_mm"] < 0.0  # through the probe
+    assert s["collisions"] > 0
 
 
 def test_excursions_are_clamped_to_the_workspace():

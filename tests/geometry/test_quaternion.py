@@ -117,3 +117,28 @@ def test_any_finite_magnitude_normalises_exactly_or_is_refused(q, magnitude, sta
 def test_extreme_components_give_the_right_direction(q, expected):
     np.testing.assert_allclose(quaternion.as_unit_quaternion(q), expected, rtol=1e-15)
     np.testing.assert_allclose(quaternion.as_unit_quaternion([q])[0], expected, rtol=1e-15)
+
+
+@given(raw_quats, st.sampled_from([1.0, 1e-3, 1e200]))
+def test_the_float_form_normalises_like_the_array_form(q, scale):
+    q = q * scale
+    floats = quaternion.unit_quaternion_floats(q)
+    np.testing.assert_array_equal(floats, quaternion.as_unit_quaternion(q))
+    assert quaternion.unit_quaternion_floats(q.tolist()) == floats  # any sequence of 4
+
+
+@pytest.mark.parametrize(
+    ("q", "message"),
+    [
+        ([np.nan, 0.0, 0.0, 1.0], "non-finite"),
+        ([0.0, 0.0, 0.0, 0.0], "zero length"),
+        ([1e-10, 0.0, 0.0, 0.0], "has length 1e-10"),
+        ([1.0, 0.0, 0.0], "4 components"),
+    ],
+)
+def test_the_float_form_refuses_what_the_array_form_refuses(q, message):
+    for form in (quaternion.unit_quaternion_floats, quaternion.as_unit_quaternion):
+        with pytest.raises(ValueError, match=message):
+            form(np.array(q), "q")
+        with pytest.raises(ValueError, match=r"^q "):
+            form(np.array(q), "q")

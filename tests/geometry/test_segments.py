@@ -1,3 +1,5 @@
+import itertools
+
 import numpy as np
 import pytest
 from hypothesis import assume, given, settings
@@ -5,6 +7,11 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from lerobot_daiss.geometry import segment_distance
+from lerobot_daiss.geometry.segments import (
+    SegmentDistances,
+    segment_distance_floats,
+    segment_distances,
+)
 
 coords = st.floats(-1, 1, allow_nan=False, allow_infinity=False)
 points = arrays(float, 3, elements=coords)
@@ -223,3 +230,50 @@ def test_near_parallel_segments_are_not_treated_as_parallel():
     d, s, _ = segment_distance(p0, p1, q0, q1)
     assert d == pytest.approx(expected, abs=1e-15)
     assert s == 1.0
+
+
+# -- the batched kernel (the collision gate's) ---------------------------------------------
+
+pairs = st.tuples(points, points, points, points)
+
+
+@given(st.lists(pairs, min_size=1, max_size=20))
+def test_batched_distances_equal_the_scalar_ones(batch):
+    p0, p1, q0, q1 = (np.array(v) for v in zip(*batch, strict=True))
+    expected = [segment_distance(*pair)[0] for pair in batch]
+    np.testing.assert_allclose(segment_distances(p0, p1, q0, q1), expected, rtol=0, atol=1e-14)
+
+
+@given(points, points, points, st.floats(-2, 2), st.floats(-2, 2))
+def test_batched_parallel_and_zero_length_segments(p0, p1, offset, a, b):
+    q0 = p0 + offset
+    q1 = q0 + (a - b) * (p1 - p0)
+    cases = [(p0, p1, q0, q1), (p0, p0, q0, q1), (p0, p1, q0, q0), (p0, p0, q0, q0)]
+    got = segment_distances(*(np.array(v) for v in zip(*cases, strict=True)))
+    np.testing.assert_allclose(got, [segment_distance(*c)[0] for c in cases], atol=1e-14)
+
+
+def test_batched_distances_broadcast_and_reuse_their_buffers():
+    rng = np.random.default_rng(0)
+    a0, a1 = rng.normal(size=(2, 4, 1, 3))
+    b0, b1 = rng.normal(size=(2, 1, 5, 3))
+    kernel = SegmentDistances((4, 5))
+    first = kernel(a0, a1, b0, b1)
+    for i, j in itertools.product(range(4), range(5)):
+        assert first[i, j] == pytest.approx(
+            segment_distance(a0[i, 0], a1[i, 0], b0[0, j], b1[0, j])[0], abs=1e-14
+        )
+    assert kernel(a0, a1, b0, b1) is first  # the same buffer, overwritten
+    assert segment_distances(a0[0, 0], a1[0, 0], b0[0, 0], b1[0, 0]).shape == ()
+
+
+def test_batched_distance_of_a_nan_end_point_is_nan():
+    nan = [np.nan, 0.0, 0.0]
+    assert np.isnan(segment_distances(nan, [1, 0, 0], [0, 0, 0], [0, 1, 0]))
+
+
+def test_float_distance_equals_the_array_one():
+    rng = np.random.default_rng(1)
+    for p0, p1, q0, q1 in rng.normal(size=(50, 4, 3)):
+        args = (tuple(p0.tolist()), tuple(p1.tolist()), tuple(q0.tolist()), tuple(q1.tolist()))
+        assert segment_distance_floats(*args) == segment_distance(p0, p1, q0, q1)

@@ -116,3 +116,14 @@ def test_bad_inputs_raise_naming_the_argument(argument, value, message):
     with pytest.raises(ValueError, match=message) as err:
         slerp(**inputs)
     assert str(err.value).startswith(argument)
+
+
+@given(unit_quats, unit_quats, unit_quats)
+def test_an_arc_re_aimed_in_place_is_the_new_arc(q0, q1, q2):
+    arc = SlerpArc(q0, q1)
+    arc.aim(tuple(q1.tolist()), tuple(q2.tolist()))
+    fresh = SlerpArc(q1, q2)
+    assert arc.theta == fresh.theta and arc.end_wxyz == fresh.end_wxyz
+    for alpha in (0.0, 0.3, 1.0):
+        assert arc.wxyz_at(alpha) == fresh.wxyz_at(alpha)
+        np.testing.assert_allclose(arc.at(alpha), slerp(q1, q2, alpha), rtol=0, atol=1e-15)

@@ -1,14 +1,57 @@
-"""Safety level 2: inter-arm collision avoidance with two bounding cylinders.
+"""Safety level 2: inter-arm collision avoidance with bounding capsules, over the tracking lag.
 
-The distal segment of each arm with its tool is a cylinder: a centre segment fixed in the
-tool-tip frame plus a radius ``r`` (the same for both, as in the paper). A pair of
-tool-tip targets is safe when the centre segments, expressed in the common frame (the
-FR3 base frame), are at least ``2r + c`` apart (``c``: clearance).
+Model, in the common frame (the FR3 base). Each arm is a few capsules, each a segment
+fixed in its tool-tip frame plus a radius:
 
-When the commanded pair is unsafe, the arm whose command violates holds: the gate tries
-(new probe, new needle), then (new probe, held needle), then (held probe, new needle),
-and otherwise holds both. Every pair it returns is safe: its centre segments are at least
-``2r + c`` apart, by `segment_distance`, which never over-estimates beyond rounding.
+* its arm cylinder: the arm's distal segment and the tool's mount, radius ``r``, the same
+  for both arms (the paper's cylinder);
+* its tool capsules, each with its own radius: the probe's head, the needle's shaft
+  (`CommandPathConfig.probe_tool`, ``needle_tool``, sized on the simulated tools).
+
+A pair of poses is safe when every capsule ``i`` of one arm and ``j`` of the other are at
+least ``r_i + r_j + c_ij`` apart (segment distance). ``c_ij = c`` when either is an arm
+cylinder, so the arm cylinders keep the paper's rule ``d_min ≥ 2r + c``; between two tool
+capsules ``c_ij = c_tool`` (``tool_clearance``). The tools have a clearance of their own
+because they work side by side: in an in-plane insertion the needle shaft passes about a
+millimetre under the edge of the probe's face (1.1–2.8 mm in the scripted clinician's
+seeds 0–10, simulated), so a tool clearance of 1 cm would forbid the procedure; the
+default ``c_tool = 0`` keeps the tools' capsules from touching.
+
+Tracking lag. An arm is not on its target: it lags it by millimetres while it moves and by
+a fraction of one while the probe presses on tissue. Given the measured tool-tip poses
+(`filter`'s ``probe_measured``, ``needle_measured``), the gate checks each candidate target
+with the volume its tool sweeps on its way there from where it is. With
+``Δ = p_target − p_measured`` split into ``k`` along a capsule's axis ``u`` and ``Δ⊥``
+across it, and ``θ`` the angle between the measured and the target orientation, the
+capsule ``(A, B, r_i)`` at the target is replaced by::
+
+    (A − max(k, 0) u − Δ⊥/2,  B − min(k, 0) u − Δ⊥/2,  r_i + ‖Δ⊥‖/2 + 2 sin(θ/2) ρ_i)
+
+(``ρ_i``: the capsule's farthest point from the tip). It holds every pose of the capsule
+on the way if the tool tip moves on the straight line from its measured position to the
+target and its orientation on the rotation between the two, each at any pace. Real
+tracking strays from that line (servo paths curve: by up to 2 mm at 4 mm of lag in the
+simulated shaft sweeps of ``daiss-safety-eval``), so a pair with an arm cylinder must also
+be ``‖Δ_probe‖ + ‖Δ_needle‖`` farther apart: each tool may stray by its whole lag.
+
+Guarantee, and its assumption: if until the next tick each tool stays within that
+allowance of its straight path to the target (the tools against each other: on it), the
+measured arm cylinders keep c from the other arm and the measured tools keep ``c_tool``;
+each tick starts again from the new measured poses. The tools get no allowance against
+each other because the in-plane insertion has no room for it: the probe presses 0.6–0.9 mm
+short of its target while the needle passes 1.1 mm from its face. Not covered: a tool
+straying farther (a push, an overshoot). Without measured poses a target is checked as if
+the arm were on it.
+
+Decision. The gate tries (new probe, new needle), then (new probe, held needle), then
+(held probe, new needle), and otherwise holds both. Every pair it executes passes the
+check above, except when both arms hold: the held pair is returned as it is, its margin
+with the current lag (``d_min``) then possibly below ``2r + c``. A coarse check in plain
+floats comes first (each arm's capsules inside one hull capsule on its tool axis): arms
+far apart pass it without the exact one. The exact check takes every capsule pair of every
+candidate pair in one `SegmentDistances` call (exact to rounding), in arrays allocated
+once: a tick makes no new arrays (numpy's transient ufunc buffers, ~2 kB, and its
+`GateResult` aside).
 
 The gate filters one pair per control tick and keeps no goals. What happens to a held
 arm's goal is the command pipeline's decision (`DualArmCommandPipeline.tick`): it is kept,
@@ -17,14 +60,29 @@ and the arm resumes toward it once the path is clear.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
 
-from lerobot_daiss.geometry import quaternion
 from lerobot_daiss.geometry.pose import Pose
-from lerobot_daiss.geometry.segments import segment_distance
+from lerobot_daiss.geometry.segments import (
+    SegmentDistances,
+    segment_distance_floats,
+    segment_distances,
+)
 from lerobot_daiss.geometry.transform import check_rigid_transform
+
+CAPSULE_COLUMNS = ("x0", "y0", "z0", "x1", "y1", "z1", "radius")
+"""One tool capsule: its segment's end points (m, tool-tip frame) and radius (m)."""
+
+_NEW, _HELD = 0, 1
+"""Candidate slots: the commanded target, the last executed one."""
+
+_HULL_LAG = 1.0 + 2.0 / math.sqrt(3.0)
+"""Lag multiple by which the coarse check inflates a hull: a swept capsule reaches at most
+``(2/√3) ‖Δ‖`` beyond the capsule at its target (``√(k² + ‖Δ⊥‖²/4) + ‖Δ⊥‖/2``, largest at
+``‖Δ⊥‖ = ‖Δ‖/2``), and the arm allowance adds ``‖Δ‖``."""
 
 
 class GateResult(NamedTuple):
@@ -33,7 +91,11 @@ class GateResult(NamedTuple):
     needle: Pose
     """Needle tool-tip target to execute (Panda base frame)."""
     d_min: float
-    """Centre-segment distance (m) of the executed pair."""
+    """Margin of the executed pair as a centre distance (m): the smallest
+    ``gap_ij − c_ij`` over its capsule pairs (swept over the lag, with the arm allowance)
+    plus ``2r + c``; for two arm cylinders and no lag, their centre-segment distance (the
+    paper's ``d_min``). A lower bound of it when the gate's coarse check already cleared the
+    pair (`CollisionGate.filter`). ≥ ``2r + c`` for an executed pair unless both arms hold."""
     probe_blocked: bool
     """The probe is held on its last safe target instead of the commanded one."""
     needle_blocked: bool
@@ -41,11 +103,12 @@ class GateResult(NamedTuple):
 
 
 class UnsafeStartError(ValueError):
-    """The pair the gate is reset to is already closer than ``2r + c``."""
+    """The pair the gate is reset to already violates a clearance (arm cylinders closer
+    than ``2r + c``, or tool capsules closer than their clearance)."""
 
 
 class CollisionGate:
-    """Blocks tool-tip target pairs whose bounding cylinders would come too close."""
+    """Blocks tool-tip target pairs whose bounding capsules would come too close."""
 
     def __init__(
         self,
@@ -54,23 +117,58 @@ class CollisionGate:
         radius: float,
         clearance: float,
         fr3_T_panda,
+        probe_tool=(),
+        needle_tool=(),
+        tool_clearance: float = 0.0,
+        enabled: bool = True,
     ):
-        """Segments: ``(2, 3)`` end points (m) in each tool-tip frame; ``radius`` and
-        ``clearance`` in m; ``fr3_T_panda``: 4×4 pose of the Panda base in the FR3 base."""
-        self._probe_segment = _checked_segment(probe_segment, "probe_segment")
-        self._needle_segment = _checked_segment(needle_segment, "needle_segment")
-        for name, value in (("radius", radius), ("clearance", clearance)):
-            if not (np.isfinite(value) and value >= 0.0):
-                raise ValueError(f"{name} must be a non-negative length in metres, got {value}")
-        self.radius = float(radius)
-        self.clearance = float(clearance)
+        """Arm cylinders: ``probe_segment``, ``needle_segment`` ``(2, 3)`` end points (m) in
+        each tool-tip frame, ``radius`` r and ``clearance`` c (m). Tool capsules:
+        ``probe_tool``, ``needle_tool`` rows ``(x0, y0, z0, x1, y1, z1, radius)`` (m, tool-tip
+        frame; none: that tool is not modelled), ``tool_clearance`` (m) between the two
+        tools' capsules. ``fr3_T_panda``: 4×4 pose of the Panda base in the FR3 base.
+        ``enabled=False``: the gate executes every pair and checks nothing (``d_min`` inf),
+        to measure what it prevents."""
+        self.enabled = bool(enabled)
+        self.radius = check_length(radius, "radius")
+        self.clearance = check_length(clearance, "clearance")
+        self.tool_clearance = check_length(tool_clearance, "tool_clearance")
         self.threshold = 2.0 * self.radius + self.clearance
         t = check_rigid_transform(fr3_T_panda, "fr3_T_panda")
         self._panda_rot = t[:3, :3].copy()
         self._panda_pos = t[:3, 3].copy()
+        self._panda = (*t[:3, :3].ravel().tolist(), *t[:3, 3].tolist())
+        """``fr3_T_panda`` in plain floats: the rotation row by row, then the translation."""
+        self._probe = _ArmCapsules(
+            check_segment(probe_segment, "probe_segment"),
+            self.radius,
+            check_capsules(probe_tool, "probe_tool"),
+        )
+        self._needle = _ArmCapsules(
+            check_segment(needle_segment, "needle_segment"),
+            self.radius,
+            check_capsules(needle_tool, "needle_tool"),
+        )
+        np_, nn = len(self._probe.radii), len(self._needle.radii)
+        self.pair_clearance = np.full((np_, nn), self.clearance)
+        """``c_ij`` (m) of each (probe capsule, needle capsule) pair; capsule 0 of each arm
+        is its arm cylinder, then its tool capsules in order."""
+        self.pair_clearance[1:, 1:] = self.tool_clearance
+        self.pair_clearance.flags.writeable = False
+        self._coarse_clearance = max(self.clearance, self.tool_clearance)
+        # The batch of every capsule pair of every (probe slot, needle slot) candidate pair:
+        # axes (probe slot, needle slot, probe capsule, needle capsule).
+        self._arm_pairs = np.zeros((np_, nn))
+        """1 for the pairs with an arm cylinder: they allow for both tools' whole lags."""
+        self._arm_pairs[0, :] = self._arm_pairs[:, 0] = 1.0
+        self._clearance4 = np.broadcast_to(self.pair_clearance, (2, 2, np_, nn)).copy()
+        self._distances = SegmentDistances((2, 2, np_, nn))
+        self._ends = [np.empty((2, 2, np_, nn, 3)) for _ in range(4)]
+        self._margins = np.empty((2, 2, np_, nn))
+        self._scratch = np.empty((2, 2, np_, nn))
+        self._flat = self._margins.reshape(2, 2, np_ * nn)
+        self._block = np.empty((2, 2))
         self._held: tuple[Pose, Pose] | None = None
-        self._held_points: tuple[np.ndarray, np.ndarray] | None = None
-        self._held_distance = float("nan")
         self.blocked_count = 0
         """Filtered pairs (control ticks, in the pipeline) in which at least one arm was held."""
         self.probe_blocked_count = 0
@@ -78,26 +176,66 @@ class CollisionGate:
         self.needle_blocked_count = 0
         """Filtered pairs in which the needle was held."""
 
+    @property
+    def probe_radii(self) -> np.ndarray:
+        """Radii (m) of the probe's capsules: its arm cylinder, then its tool capsules."""
+        return self._probe.radii
+
+    @property
+    def needle_radii(self) -> np.ndarray:
+        """Radii (m) of the needle's capsules: its arm cylinder, then its tool capsules."""
+        return self._needle.radii
+
+    def capsules(self, probe: Pose, needle: Pose) -> tuple[np.ndarray, np.ndarray]:
+        """Both arms' capsule segments ``(n, 2, 3)`` in the FR3 base frame (arm cylinder
+        first); radii in `probe_radii`, `needle_radii`."""
+        probe_rot = np.array(_rotation(_unit(probe.quat))).reshape(3, 3)
+        needle_rot = self._panda_rot @ np.array(_rotation(_unit(needle.quat))).reshape(3, 3)
+        needle_pos = self._panda_rot @ np.asarray(needle.position, dtype=float) + self._panda_pos
+        return (
+            self._probe.placed(probe_rot, np.asarray(probe.position, dtype=float)),
+            self._needle.placed(needle_rot, needle_pos),
+        )
+
     def segments(self, probe: Pose, needle: Pose) -> tuple[np.ndarray, np.ndarray]:
-        """Both centre segments ``(2, 3)`` in the FR3 base frame."""
-        return self._probe_points(probe), self._needle_points(needle)
+        """Both arm cylinders' centre segments ``(2, 3)`` in the FR3 base frame."""
+        probe_capsules, needle_capsules = self.capsules(probe, needle)
+        return probe_capsules[0], needle_capsules[0]
+
+    def gaps(self, probe: Pose, needle: Pose) -> np.ndarray:
+        """Surface gaps ``d_ij − r_i − r_j`` (m) of every (probe capsule, needle capsule)
+        pair of this pair of poses, no lag: shape ``(len(probe_radii), len(needle_radii))``;
+        the pair is safe where every gap is ≥ `pair_clearance`."""
+        a, b = self.capsules(probe, needle)
+        d = segment_distances(a[:, None, 0], a[:, None, 1], b[None, :, 0], b[None, :, 1])
+        return d - self.probe_radii[:, None] - self.needle_radii[None, :]
 
     def distance(self, probe: Pose, needle: Pose) -> float:
-        """``d_min`` (m) between the two centre segments."""
-        return _distance(self._probe_points(probe), self._needle_points(needle))
+        """The pair's margin as a centre distance (m), no lag: the smallest
+        ``gap_ij − c_ij`` plus ``2r + c`` (for arm cylinders alone: their ``d_min``)."""
+        return float((self.gaps(probe, needle) - self.pair_clearance).min()) + self.threshold
 
     def reset(self, probe: Pose, needle: Pose) -> float:
-        """Hold this (measured) pair; raises `UnsafeStartError` if it is already unsafe."""
-        probe_pts, needle_pts = self.segments(probe, needle)
-        d = _distance(probe_pts, needle_pts)
-        if d < self.threshold:
+        """Hold this (measured) pair; raises `UnsafeStartError` if it is already unsafe.
+        Returns its margin as a centre distance (m), as `distance` (inf when disabled)."""
+        if not self.enabled:
+            self._held = (probe, needle)
+            self._place(_HELD, probe, needle)
+            return math.inf
+        margins = self.gaps(probe, needle) - self.pair_clearance
+        i, j = np.unravel_index(np.argmin(margins), margins.shape)
+        d = float(margins[i, j]) + self.threshold
+        if not margins[i, j] >= 0.0:
+            gap = margins[i, j] + self.pair_clearance[i, j]
             raise UnsafeStartError(
-                f"start pair is {d * 1e3:.1f} mm apart, below 2r + c = "
-                f"{self.threshold * 1e3:.1f} mm; move the arms apart before enabling teleoperation"
+                f"start pair: {_capsule_name('probe', i)} and {_capsule_name('needle', j)} "
+                f"are {gap * 1e3:.1f} mm apart, below their "
+                f"{self.pair_clearance[i, j] * 1e3:.1f} mm clearance"
+                + (f" (below 2r + c = {self.threshold * 1e3:.1f} mm)" if i == j == 0 else "")
+                + "; move the arms apart before enabling teleoperation"
             )
         self._held = (probe, needle)
-        self._held_points = (probe_pts, needle_pts)
-        self._held_distance = d
+        self._place(_HELD, probe, needle)
         return d
 
     @property
@@ -107,50 +245,368 @@ class CollisionGate:
             raise RuntimeError("the collision gate has no safe pair yet: call reset() first")
         return self._held
 
-    def filter(self, probe: Pose, needle: Pose) -> GateResult:
-        """The pair to execute for a commanded pair (see the module docstring)."""
+    def filter(
+        self,
+        probe: Pose,
+        needle: Pose,
+        probe_measured: Pose | None = None,
+        needle_measured: Pose | None = None,
+    ) -> GateResult:
+        """The pair to execute for a commanded pair (module docstring); the measured
+        tool-tip poses (same frames: probe FR3 base, needle Panda base) sweep each
+        candidate over its arm's lag, None: that arm is taken to be on its target.
+
+        A coarse check first: each arm's capsules lie in one hull capsule, and if the two
+        hulls, inflated by each lag and turn, clear the larger clearance, the new pair passes
+        without the exact check; ``d_min`` is then that bound (a lower bound).
+        """
         held_probe, held_needle = self.held
-        held_probe_pts, held_needle_pts = self._held_points
-        probe_pts, needle_pts = self._probe_points(probe), self._needle_points(needle)
-        for probe_ok, needle_ok in ((True, True), (True, False), (False, True)):
-            d = _distance(
-                probe_pts if probe_ok else held_probe_pts,
-                needle_pts if needle_ok else held_needle_pts,
-            )
-            if d >= self.threshold:
+        if not self.enabled:
+            self._held = (probe, needle)
+            return GateResult(probe, needle, math.inf, False, False)
+        arm_p, arm_n = self._probe, self._needle
+        self._place(_NEW, probe, needle)
+        if probe_measured is None:
+            arm_p.no_lag()
+        else:
+            arm_p.measure(probe_measured.quat, _floats3(probe_measured.position))
+        if needle_measured is None:
+            arm_n.no_lag()
+        else:
+            arm_n.measure(needle_measured.quat, self._in_fr3(needle_measured.position))
+
+        coarse = arm_p.hull_distance(arm_n) - self._coarse_clearance
+        if coarse >= 0.0:
+            arm_p.keep_new()
+            arm_n.keep_new()
+            self._held = (probe, needle)
+            return GateResult(probe, needle, coarse + self.threshold, False, False)
+
+        block = self._exact_margins()
+        for probe_slot, needle_slot in ((_NEW, _NEW), (_NEW, _HELD), (_HELD, _NEW)):
+            margin = block.item(probe_slot, needle_slot)
+            if margin >= 0.0:  # False for NaN (a NaN pose): then both hold
                 break
         else:
             self.blocked_count += 1
             self.probe_blocked_count += 1
             self.needle_blocked_count += 1
-            return GateResult(held_probe, held_needle, self._held_distance, True, True)
+            margin = block.item(_HELD, _HELD)
+            return GateResult(held_probe, held_needle, margin + self.threshold, True, True)
+        probe_ok, needle_ok = probe_slot == _NEW, needle_slot == _NEW
         if not (probe_ok and needle_ok):
             self.blocked_count += 1
             self.probe_blocked_count += not probe_ok
             self.needle_blocked_count += not needle_ok
-        executed = (probe if probe_ok else held_probe, needle if needle_ok else held_needle)
-        self._held = executed
-        self._held_points = (
-            probe_pts if probe_ok else held_probe_pts,
-            needle_pts if needle_ok else held_needle_pts,
+        if probe_ok:
+            arm_p.keep_new()
+        if needle_ok:
+            arm_n.keep_new()
+        executed_probe = probe if probe_ok else held_probe
+        executed_needle = needle if needle_ok else held_needle
+        self._held = (executed_probe, executed_needle)
+        return GateResult(
+            executed_probe, executed_needle, margin + self.threshold, not probe_ok, not needle_ok
         )
-        self._held_distance = d
-        return GateResult(*executed, d, not probe_ok, not needle_ok)
 
-    def _probe_points(self, probe: Pose) -> np.ndarray:
-        return self._probe_segment @ quaternion.to_matrix(probe.quat).T + probe.position
+    def _place(self, slot: int, probe: Pose, needle: Pose) -> None:
+        """Put candidate ``slot`` of both arms at these targets (each arm's base frame)."""
+        w, x, y, z = _unit(probe.quat)
+        self._probe.set(slot, (w, x, y, z), _rotation((w, x, y, z)), _floats3(probe.position))
+        w, x, y, z = _unit(needle.quat)
+        r = _rotation((w, x, y, z))
+        p = self._panda
+        rot = tuple(
+            p[3 * i] * r[j] + p[3 * i + 1] * r[3 + j] + p[3 * i + 2] * r[6 + j]
+            for i in range(3)
+            for j in range(3)
+        )
+        self._needle.set(slot, (w, x, y, z), rot, self._in_fr3(needle.position))
 
-    def _needle_points(self, needle: Pose) -> np.ndarray:
-        rot = self._panda_rot @ quaternion.to_matrix(needle.quat)
-        return self._needle_segment @ rot.T + (self._panda_rot @ needle.position + self._panda_pos)
+    def _in_fr3(self, position) -> tuple[float, float, float]:
+        """A position in the Panda base, in the FR3 base (plain floats)."""
+        x, y, z = _floats3(position)
+        p = self._panda
+        return (
+            p[0] * x + p[1] * y + p[2] * z + p[9],
+            p[3] * x + p[4] * y + p[5] * z + p[10],
+            p[6] * x + p[7] * y + p[8] * z + p[11],
+        )
+
+    def _exact_margins(self) -> np.ndarray:
+        """``block[probe slot, needle slot]``: the smallest margin over the capsule pairs of
+        each candidate pair, the capsules swept over the lag (module docstring)."""
+        arm_p, arm_n = self._probe, self._needle
+        arm_p.sweep()
+        arm_n.sweep()
+        a, b = arm_p.swept, arm_n.swept
+        p0, p1, q0, q1 = self._ends
+        np.copyto(p0, a[:, None, :, None, 0])  # contiguous copies: no ufunc buffering
+        np.copyto(p1, a[:, None, :, None, 1])
+        np.copyto(q0, b[None, :, None, :, 0])
+        np.copyto(q1, b[None, :, None, :, 1])
+        margins, scratch = self._margins, self._scratch
+        np.subtract(self._distances(p0, p1, q0, q1), self._clearance4, out=margins)
+        np.copyto(scratch, arm_p.swept_radii[:, None, :, None])
+        margins -= scratch
+        np.copyto(scratch, arm_n.swept_radii[None, :, None, :])
+        margins -= scratch
+        np.copyto(scratch, self._arm_pairs)
+        scratch *= arm_p.lag_sum_probe(arm_n)
+        margins -= scratch
+        return np.min(self._flat, axis=2, out=self._block)
 
 
-def _distance(a: np.ndarray, b: np.ndarray) -> float:
-    return segment_distance(a[0], a[1], b[0], b[1])[0]
+class _ArmCapsules:
+    """One arm's capsules (arm cylinder first) at its two candidate targets (new, held),
+    in the common frame, with the lag from the measured pose."""
+
+    def __init__(self, segment: np.ndarray, radius: float, tool: np.ndarray):
+        local = np.concatenate((segment[None], tool[:, :6].reshape(-1, 2, 3)))
+        self.radii = np.concatenate(([radius], tool[:, 6]))
+        self.radii.flags.writeable = False
+        n = len(self.radii)
+        self._a0, self._a1 = local[:, 0].copy(), local[:, 1].copy()
+        axis = self._a1 - self._a0
+        self._axis = axis / np.linalg.norm(axis, axis=1, keepdims=True)
+        self._reach = np.linalg.norm(local, axis=2).max(axis=1) + self.radii
+        """Farthest point (m) of each capsule from the tool tip, about which it turns."""
+        # The hull: one capsule on the tool's z axis holding them all (a capsule's points
+        # are within its radius of its segment, whose distance from the axis is largest at
+        # an end point).
+        z = local[:, :, 2]
+        self._hull_z = (float(z.min()), float(z.max()))
+        self._hull_radius = float(
+            (np.hypot(local[:, :, 0], local[:, :, 1]).max(axis=1) + self.radii).max()
+        )
+        self._hull_reach = max(abs(self._hull_z[0]), abs(self._hull_z[1])) + self._hull_radius
+        # Per candidate slot: the pose in plain floats and in arrays, and its lag.
+        self.quat = [(1.0, 0.0, 0.0, 0.0)] * 2
+        self.tip = [(0.0, 0.0, 0.0)] * 2
+        self.zaxis = [(0.0, 0.0, 1.0)] * 2
+        self.rot = np.empty((2, 3, 3))
+        self.pos = np.empty((2, 3))
+        self.lag = [0.0, 0.0]
+        """``‖p_target − p_measured‖`` (m) of each slot (0 without a measured pose)."""
+        self.chord = [0.0, 0.0]
+        """``2 sin(θ/2)`` of each slot's angle to the measured orientation."""
+        self._measured = (0.0, 0.0, 0.0)
+        self._lag_vec = np.zeros((2, 3))
+        self._lag_sum = np.zeros((2, 2))
+        self.ends = np.empty((2, n, 2, 3))
+        self.axis = np.empty((2, n, 3))
+        self.swept = np.empty((2, n, 2, 3))
+        """End points of the capsules swept over the lag (common frame)."""
+        self.swept_radii = np.empty((2, n))
+        self._along = np.empty((2, n))
+        self._along3 = np.empty((2, n, 3))
+        self._shift = np.empty((2, n, 3))
+        self._across = np.empty((2, n))
+        self._extend = np.empty((2, n))
+        self._chord_arr = np.empty((2, 1))
+
+    def placed(self, rot: np.ndarray, pos: np.ndarray) -> np.ndarray:
+        """Capsule end points ``(n, 2, 3)`` for a tool-tip pose (allocates; not the tick's
+        path)."""
+        return np.stack((self._a0 @ rot.T + pos, self._a1 @ rot.T + pos), axis=1)
+
+    def set(self, slot: int, quat, rot: tuple, tip: tuple) -> None:
+        """Candidate ``slot`` at a target: unit quaternion (arm's base frame), rotation
+        (9 floats, row by row) and tip (common frame)."""
+        self.quat[slot] = quat
+        self.tip[slot] = tip
+        self.zaxis[slot] = (rot[2], rot[5], rot[8])
+        r, p = self.rot[slot], self.pos[slot]
+        r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2] = rot
+        p[0], p[1], p[2] = tip
+
+    def keep_new(self) -> None:
+        """The new candidate was executed: it is the held one from now on."""
+        self.quat[_HELD], self.tip[_HELD], self.zaxis[_HELD] = (
+            self.quat[_NEW],
+            self.tip[_NEW],
+            self.zaxis[_NEW],
+        )
+        self.rot[_HELD] = self.rot[_NEW]
+        self.pos[_HELD] = self.pos[_NEW]
+
+    def no_lag(self) -> None:
+        self.lag[0] = self.lag[1] = self.chord[0] = self.chord[1] = 0.0
+        self._measured = None
+
+    def measure(self, quat, tip: tuple[float, float, float]) -> None:
+        """Each slot's lag from the measured pose (tip in the common frame, quaternion in
+        the arm's base frame like the slots': only the angle between them matters)."""
+        w, x, y, z = _unit(quat)
+        self._measured = tip
+        for slot in (_NEW, _HELD):
+            self.lag[slot] = math.dist(self.tip[slot], tip)
+            self.chord[slot] = _chord(self.quat[slot], w, x, y, z)
+
+    def hull_distance(self, other: _ArmCapsules) -> float:
+        """Lower bound of the new pair's margin plus the larger clearance (m): the two
+        hulls' gap, each hull inflated by `_HULL_LAG` times its lag (the swept path and the
+        arm allowance) and by its turn (``2 sin(θ/2)`` times its reach)."""
+        (lo, hi), (olo, ohi) = self._hull_z, other._hull_z
+        t, a = self.tip[_NEW], self.zaxis[_NEW]
+        u, b = other.tip[_NEW], other.zaxis[_NEW]
+        d = segment_distance_floats(
+            (t[0] + lo * a[0], t[1] + lo * a[1], t[2] + lo * a[2]),
+            (t[0] + hi * a[0], t[1] + hi * a[1], t[2] + hi * a[2]),
+            (u[0] + olo * b[0], u[1] + olo * b[1], u[2] + olo * b[2]),
+            (u[0] + ohi * b[0], u[1] + ohi * b[1], u[2] + ohi * b[2]),
+        )[0]
+        return (
+            d
+            - self._hull_radius
+            - other._hull_radius
+            - _HULL_LAG * (self.lag[_NEW] + other.lag[_NEW])
+            - self.chord[_NEW] * self._hull_reach
+            - other.chord[_NEW] * other._hull_reach
+        )
+
+    def lag_sum_probe(self, needle: _ArmCapsules) -> np.ndarray:
+        """``(2, 2, 1, 1)``: probe slot's lag + needle slot's lag, per candidate pair."""
+        s = self._lag_sum
+        for i in (_NEW, _HELD):
+            for j in (_NEW, _HELD):
+                s[i, j] = self.lag[i] + needle.lag[j]
+        return s[:, :, None, None]
+
+    def sweep(self) -> None:
+        """Both slots' capsules at their targets, swept over the lag from the measured
+        pose (module docstring)."""
+        rot_t = self.rot.transpose(0, 2, 1)
+        ends = self.ends
+        np.matmul(self._a0, rot_t, out=ends[:, :, 0])
+        np.matmul(self._a1, rot_t, out=ends[:, :, 1])
+        np.add(ends, self.pos[:, None, None, :], out=ends)
+        np.matmul(self._axis, rot_t, out=self.axis)
+        swept = self.swept
+        if self._measured is None:
+            swept[...] = ends
+            self.swept_radii[...] = self.radii
+            return
+        lag, along, along3, shift = self._lag_vec, self._along, self._along3, self._shift
+        np.subtract(self.pos, self._measured, out=lag)  # Δ per slot
+        np.vecdot(self.axis, lag[:, None, :], out=along)  # k per capsule
+        np.copyto(along3, along[..., None])
+        np.multiply(self.axis, along3, out=shift)
+        np.subtract(lag[:, None, :], shift, out=shift)  # Δ⊥
+        np.vecdot(shift, shift, out=self._across)
+        np.sqrt(self._across, out=self._across)  # ‖Δ⊥‖
+        shift *= 0.5
+        np.subtract(ends, shift[:, :, None, :], out=swept)
+        for end, extend in ((0, np.maximum), (1, np.minimum)):
+            extend(along, 0.0, out=self._extend)
+            np.copyto(along3, self._extend[..., None])
+            along3 *= self.axis
+            np.subtract(swept[:, :, end], along3, out=swept[:, :, end])
+        c = self._chord_arr
+        c[0, 0], c[1, 0] = self.chord
+        np.multiply(self._across, 0.5, out=self.swept_radii)
+        self.swept_radii += self.radii
+        np.multiply(c, self._reach, out=self._extend)
+        self.swept_radii += self._extend
 
 
-def _checked_segment(segment, name: str) -> np.ndarray:
-    segment = np.asarray(segment, dtype=float)
-    if segment.shape != (2, 3) or not np.all(np.isfinite(segment)):
+def _chord(q, w: float, x: float, y: float, z: float) -> float:
+    """``2 sin(θ/2)``, θ the angle between the unit quaternions ``q`` and ``(w, x, y, z)``:
+    how far (per metre from the tip) a point moves between the two rotations. From
+    ``e = ‖q ∓ q'‖ = 2 sin(θ/4)`` (the nearer sign), as ``2 sin(θ/2) = 2 e √(1 − e²/4)``:
+    no cancellation."""
+    qw, qx, qy, qz = q
+    sign = 1.0 if qw * w + qx * x + qy * y + qz * z >= 0.0 else -1.0
+    dw, dx, dy, dz = qw - sign * w, qx - sign * x, qy - sign * y, qz - sign * z
+    e2 = dw * dw + dx * dx + dy * dy + dz * dz
+    return 2.0 * math.sqrt(e2) * math.sqrt(max(0.0, 1.0 - 0.25 * e2))
+
+
+def _rotation(quat) -> tuple[float, ...]:
+    """Rotation matrix (9 floats, row by row) of a unit quaternion ``(qw, qx, qy, qz)``."""
+    w, x, y, z = quat
+    return (
+        1.0 - 2.0 * (y * y + z * z),
+        2.0 * (x * y - w * z),
+        2.0 * (x * z + w * y),
+        2.0 * (x * y + w * z),
+        1.0 - 2.0 * (x * x + z * z),
+        2.0 * (y * z - w * x),
+        2.0 * (x * z - w * y),
+        2.0 * (y * z + w * x),
+        1.0 - 2.0 * (x * x + y * y),
+    )
+
+
+def _unit(quat) -> tuple[float, float, float, float]:
+    """A quaternion, normalised, in plain floats (a NaN one stays NaN: the gate then holds)."""
+    if type(quat) is np.ndarray and quat.shape == (4,):
+        w, x, y, z = quat.item(0), quat.item(1), quat.item(2), quat.item(3)
+    else:
+        w, x, y, z = (float(v) for v in quat)
+    norm = math.sqrt(w * w + x * x + y * y + z * z)
+    if not norm > 0.0:
+        return math.nan, math.nan, math.nan, math.nan
+    return w / norm, x / norm, y / norm, z / norm
+
+
+def _floats3(position) -> tuple[float, float, float]:
+    if type(position) is np.ndarray and position.shape == (3,):
+        return position.item(0), position.item(1), position.item(2)
+    x, y, z = (float(v) for v in position)
+    return x, y, z
+
+
+def check_length(value, name: str) -> float:
+    """A non-negative finite length (m); ValueError naming ``name`` otherwise."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a non-negative length in metres, got {value!r}") from None
+    if not (math.isfinite(value) and value >= 0.0):
+        raise ValueError(f"{name} must be a non-negative length in metres, got {value}")
+    return value
+
+
+def check_segment(segment, name: str) -> np.ndarray:
+    """An arm cylinder's centre segment: two distinct finite 3-D points ``(2, 3)`` (m)."""
+    try:
+        array = np.asarray(segment, dtype=float)
+    except (TypeError, ValueError):
+        array = None
+    if array is None or array.shape != (2, 3) or not np.all(np.isfinite(array)):
         raise ValueError(f"{name} must be two finite 3-D points, shape (2, 3); got {segment}")
-    return segment
+    if not np.linalg.norm(array[1] - array[0]) > 0.0:
+        raise ValueError(f"{name} has zero length (both end points {array[0].tolist()})")
+    return array
+
+
+def check_capsules(rows, name: str) -> np.ndarray:
+    """Tool capsules, one row ``(x0, y0, z0, x1, y1, z1, radius)`` each (m): finite, the end
+    points distinct, the radius positive; ``(k, 7)``, possibly ``k = 0``. ValueError naming
+    ``name`` and the row otherwise."""
+    try:
+        array = np.asarray(rows, dtype=float)
+    except (TypeError, ValueError):
+        array = None
+    if array is not None and array.size == 0:
+        return np.empty((0, 7))
+    if array is None or array.ndim != 2 or array.shape[1] != len(CAPSULE_COLUMNS):
+        raise ValueError(
+            f"{name} must be rows of {len(CAPSULE_COLUMNS)} numbers "
+            f"({', '.join(CAPSULE_COLUMNS)}, m), got {rows}"
+        )
+    for i, row in enumerate(array):
+        if not np.all(np.isfinite(row)):
+            raise ValueError(f"{name}[{i}] has a non-finite value: {row.tolist()}")
+        if not row[6] > 0.0:
+            raise ValueError(f"{name}[{i}] radius must be positive (m), got {row[6]}")
+        if not np.linalg.norm(row[3:6] - row[0:3]) > 0.0:
+            raise ValueError(
+                f"{name}[{i}] is a degenerate segment: both end points {row[0:3].tolist()}"
+            )
+    return array
+
+
+def _capsule_name(arm: str, index: int) -> str:
+    return f"the {arm} arm cylinder" if index == 0 else f"{arm} tool capsule {index - 1}"

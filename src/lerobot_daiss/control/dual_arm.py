@@ -18,24 +18,38 @@ counts the held ticks (``blocked_count``, ``probe_blocked_count``,
 ``needle_blocked_count``). The gate plans no detour: arms whose straight paths block each
 other (sent through each other) both wait, flagged every tick, until a new command moves
 one of them.
+
+Allocation: in steady state `submit` and `tick` allocate nothing of their own (the
+collision gate's share aside): commands are validated into plain floats, the queues keep
+plain floats, and the poses and results they return are buffers the pipeline reuses.
+`TickResult` (and its poses) stay as they are until the next tick and `SubmitResult`
+until the next submit: copy what you keep (`TickResult.copy`, `Pose.copy`).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import NamedTuple
+from dataclasses import dataclass, replace
 
 import numpy as np
 
-from lerobot_daiss.control.collision_gate import CollisionGate
+from lerobot_daiss.control.collision_gate import (
+    CollisionGate,
+    check_capsules,
+    check_length,
+    check_segment,
+)
 from lerobot_daiss.control.limits import FR3_CARTESIAN_LIMITS, PANDA_CARTESIAN_LIMITS
 from lerobot_daiss.control.target_queue import TargetQueue
 from lerobot_daiss.control.workspace import WorkspaceLimits
-from lerobot_daiss.geometry.pose import Pose
+from lerobot_daiss.geometry.pose import Pose, pose_floats
 from lerobot_daiss.geometry.transform import check_rigid_transform, invert_transform
 
 
-class SubmitResult(NamedTuple):
+@dataclass(slots=True)
+class SubmitResult:
+    """The targets `DualArmCommandPipeline.submit` queued; the pipeline reuses this object
+    and its poses, so it holds until the next submit."""
+
     probe: Pose
     """The probe target queued (after clamping), FR3 base frame."""
     needle: Pose
@@ -44,8 +58,11 @@ class SubmitResult(NamedTuple):
     needle_clamped: bool
 
 
-class TickResult(NamedTuple):
-    """What the arms execute in one control period (`DualArmCommandPipeline.tick`)."""
+@dataclass(slots=True)
+class TickResult:
+    """What the arms execute in one control period (`DualArmCommandPipeline.tick`); the
+    pipeline updates this one object every tick (its poses too): use it before the next
+    tick, or keep a `copy`."""
 
     probe: Pose
     """Probe tool-tip target to execute (FR3 base frame)."""
@@ -63,6 +80,29 @@ class TickResult(NamedTuple):
     needle_pending: bool
     """The needle has not reached its goal (``needle_queue.goal``) yet."""
 
+    def copy(self) -> TickResult:
+        """This result with its poses in new arrays, for keeping across ticks."""
+        return replace(self, probe=self.probe.copy(), needle=self.needle.copy())
+
+
+class _GateSlots:
+    """Two pose buffers of one arm, so that the pose the collision gate holds is never
+    overwritten.
+
+    The gate keeps the last pose it executed for each arm, by reference, and returns it
+    for as long as it holds that arm. Each tick the queue writes its target into `free`,
+    the buffer the gate does not hold; when the gate executes it, the buffers swap roles.
+    """
+
+    def __init__(self) -> None:
+        self.free = Pose.buffer()
+        self._other = Pose.buffer()
+
+    def executed(self, pose: Pose) -> None:
+        """The gate executed ``pose`` (and now holds it)."""
+        if pose is self.free:
+            self.free, self._other = self._other, self.free
+
 
 class DualArmCommandPipeline:
     """Command path of the two arms; targets in each arm's base frame."""
@@ -79,9 +119,15 @@ class DualArmCommandPipeline:
         self.needle_queue = needle_queue
         self.probe_workspace = probe_workspace
         self.needle_workspace = needle_workspace
+        probe_queue.workspace = probe_workspace  # each queue comes to rest at its box's faces
+        needle_queue.workspace = needle_workspace
         self.gate = gate
         self.clamped_commands = 0
-        gate.reset(probe_queue.current, needle_queue.current)
+        self._probe_slots, self._needle_slots = _GateSlots(), _GateSlots()
+        self._submitted = SubmitResult(Pose.buffer(), Pose.buffer(), False, False)
+        probe, needle = probe_queue.current, needle_queue.current
+        self._ticked = TickResult(probe, needle, float("nan"), False, False, False, False)
+        gate.reset(probe, needle)
 
     def reset(self, probe: Pose, needle: Pose) -> None:
         """Hold the measured poses (e.g. after connecting or an episode reset)."""
@@ -92,37 +138,82 @@ class DualArmCommandPipeline:
         self.needle_queue.reset(needle)
 
     def submit(self, probe: Pose, needle: Pose) -> SubmitResult:
-        """Validate both commands, clamp them to their workspaces, queue them."""
-        probe = Pose.checked(*probe, name="probe command")
-        needle = Pose.checked(*needle, name="needle command")
-        probe_pos, probe_clamped = self.probe_workspace.clamp(probe.position)
-        needle_pos, needle_clamped = self.needle_workspace.clamp(needle.position)
-        probe = Pose(probe_pos, probe.quat)
-        needle = Pose(needle_pos, needle.quat)
-        self.probe_queue.push_validated(probe)
-        self.needle_queue.push_validated(needle)
-        self.clamped_commands += probe_clamped + needle_clamped
-        return SubmitResult(probe, needle, probe_clamped, needle_clamped)
+        """Validate both commands, clamp them to their workspaces, queue them.
 
-    def tick(self) -> TickResult:
+        Nothing is queued unless both are valid. The result is reused (module docstring).
+        """
+        probe_position, probe_quat = pose_floats(probe.position, probe.quat, "probe command")
+        needle_position, needle_quat = pose_floats(needle.position, needle.quat, "needle command")
+        probe_position, probe_clamped = self.probe_workspace.clamp_floats(probe_position)
+        needle_position, needle_clamped = self.needle_workspace.clamp_floats(needle_position)
+        submitted = self._submitted
+        submitted.probe.write(probe_position, probe_quat)
+        submitted.needle.write(needle_position, needle_quat)
+        submitted.probe_clamped, submitted.needle_clamped = probe_clamped, needle_clamped
+        self.probe_queue.push_floats(probe_position, probe_quat)
+        self.needle_queue.push_floats(needle_position, needle_quat)
+        if probe_clamped or needle_clamped:  # (adding 0 would still make a new int)
+            self.clamped_commands += probe_clamped + needle_clamped
+        return submitted
+
+    def tick(
+        self, probe_measured: Pose | None = None, needle_measured: Pose | None = None
+    ) -> TickResult:
         """One control period: interpolate both arms, then gate the pair.
+
+        ``probe_measured`` (FR3 base), ``needle_measured`` (Panda base): the arms' measured
+        tool-tip poses now, over whose lag the gate sweeps the targets (`CollisionGate`);
+        None: that arm is taken to be on its target.
 
         A blocked arm's queue keeps its goal and restarts its segment from the pose it holds
         (module docstring), so it resumes from where it is: executed targets move
         continuously (at most the speed cap per tick) and cannot jump through the other arm.
+        The result is reused (module docstring).
         """
         probe_queue, needle_queue = self.probe_queue, self.needle_queue
-        result = self.gate.filter(probe_queue.step(), needle_queue.step())
+        probe_slots, needle_slots = self._probe_slots, self._needle_slots
+        probe, needle = probe_queue.step(probe_slots.free), needle_queue.step(needle_slots.free)
+        result = self.gate.filter(probe, needle, probe_measured, needle_measured)
+        probe_slots.executed(result.probe)
+        needle_slots.executed(result.needle)
         if result.probe_blocked:
             probe_queue.resume_from(result.probe)
         if result.needle_blocked:
             needle_queue.resume_from(result.needle)
-        return TickResult(*result, not probe_queue.settled, not needle_queue.settled)
+        ticked = self._ticked
+        ticked.probe, ticked.needle, ticked.d_min = result.probe, result.needle, result.d_min
+        ticked.probe_blocked, ticked.needle_blocked = result.probe_blocked, result.needle_blocked
+        ticked.probe_pending = not probe_queue.settled
+        ticked.needle_pending = not needle_queue.settled
+        return ticked
+
+
+PROBE_HEAD_CAPSULES = tuple(
+    (x, -0.009, -0.003, x, 0.009, -0.003, 0.00425)
+    for x in (-0.021, -0.015, -0.009, -0.003, 0.003, 0.009, 0.015, 0.021)
+) + tuple((x, -0.009, -0.015, x, 0.009, -0.015, 0.015) for x in (-0.012, 0.012))
+"""The probe head (``probe_head`` in sim_assets/fr3.xml: 48 × 18 × 24 mm, x × y × z, from
+the face z = 0 back to z = −24 mm, probe tool-tip frame), in capsules along the elevation
+axis y (±9 mm), each covering one cell of the head's x–z section: eight 6 × 6 mm cells
+along the face (radius 4.25 mm, 1.25 mm at most past the face or the sides), two
+24 × 18 mm cells behind them (radius 15 mm, up to the face, 3 mm past the sides). Small
+cells at the face's edges, where the in-plane needle passes: a corner cell's capsule
+reaches at most ≈ 0.15 mm farther toward a needle at 30–60° than the head's edge."""
+
+NEEDLE_SHAFT_CAPSULES = ((0.0, 0.0, -0.0006, 0.0, 0.0, -0.12, 0.0006),)
+"""The needle shaft (``needle_shaft`` in sim_assets/panda.xml: 12 cm, radius 0.6 mm,
+needle tool-tip frame)."""
 
 
 @dataclass
 class CommandPathConfig:
-    """Speed caps, workspace box and collision cylinders of the command path (SI units)."""
+    """Speed caps, workspace box and collision capsules of the command path (SI units).
+
+    Collision model (`CollisionGate`): per arm an arm cylinder (its distal segment, the
+    tool's mount and the parts of the tool close to it, radius r) and tool capsules (the
+    rest of the tool). Between an arm cylinder and anything of the other arm the gate keeps
+    ``collision_clearance``; between the two tools' capsules ``tool_clearance``.
+    """
 
     max_linear_speed: float = 0.25
     """Target-queue speed caps (m/s, rad/s), at most Franka's limits."""
@@ -134,12 +225,57 @@ class CommandPathConfig:
     """Lower and upper corner of the box (FR3 base frame, m) both tool tips must stay in;
     the needle arm gets the box around its corners in the Panda base frame."""
     collision_radius: float = 0.02
-    """Radius r of each tool cylinder (m); commands closer than 2r + clearance are held."""
+    """Radius r of each arm cylinder (m); arm cylinders closer than 2r + clearance are held."""
     collision_clearance: float = 0.01
-    probe_segment: tuple[tuple[float, ...], ...] = ((0.0, 0.0, -0.02), (0.0, 0.0, -0.2))
-    """Probe cylinder's centre segment in the probe tool-tip frame (m): probe body to hand."""
+    """Clearance c (m) between an arm cylinder and any capsule of the other arm."""
+    probe_segment: tuple[tuple[float, ...], ...] = ((0.0, 0.0, -0.024), (0.0, 0.0, -0.2))
+    """Probe arm cylinder's centre segment in the probe tool-tip frame (m): from the top of
+    the head (z = −24 mm) to the hand; it holds the probe body (``fr3.xml``: 24 × 20 × 90 mm
+    above the head, ≤ 15.7 mm from the axis)."""
     needle_segment: tuple[tuple[float, ...], ...] = ((0.0, 0.0, -0.13), (0.0, 0.0, -0.3))
-    """Needle cylinder's centre segment in the needle tool-tip frame (m): holder to hand."""
+    """Needle arm cylinder's centre segment in the needle tool-tip frame (m): holder to hand;
+    it holds the holder (``panda.xml``: 24 × 24 × 20 mm) and the hub (radius 4 mm)."""
+    probe_tool: tuple[tuple[float, ...], ...] = PROBE_HEAD_CAPSULES
+    """Probe tool capsules, rows ``(x0, y0, z0, x1, y1, z1, radius)`` (m) in the probe
+    tool-tip frame (origin at the face centre, +z the beam, +x the array, +y the elevation
+    axis): the head (`PROBE_HEAD_CAPSULES`). Empty: the probe is its arm cylinder only."""
+    needle_tool: tuple[tuple[float, ...], ...] = NEEDLE_SHAFT_CAPSULES
+    """Needle tool capsules, rows as ``probe_tool``, in the needle tool-tip frame (origin at
+    the point, +z along the needle): the shaft (`NEEDLE_SHAFT_CAPSULES`)."""
+    tool_clearance: float = 0.0
+    """Clearance (m) between a probe tool capsule and a needle tool capsule. Not c: the
+    in-plane insertion takes the shaft about a millimetre under the edge of the probe's face
+    (1.1–2.8 mm over the scripted clinician's seeds 0–10), so the tools' capsules are only
+    kept from touching."""
+
+    collision_gate: bool = True
+    """False: the gate executes every pair and checks nothing, to measure what it prevents
+    (``daiss-safety-eval --no-gate``); the model above is still validated."""
+
+    def __post_init__(self) -> None:
+        self.gate_arguments()  # raises ValueError naming a bad collision field
+
+    def gate_arguments(self) -> dict:
+        """The `CollisionGate` arguments of these fields (all but ``fr3_T_panda``),
+        validated: ValueError naming the field."""
+        return {
+            "probe_segment": check_segment(self.probe_segment, "probe_segment"),
+            "needle_segment": check_segment(self.needle_segment, "needle_segment"),
+            "radius": check_length(self.collision_radius, "collision_radius"),
+            "clearance": check_length(self.collision_clearance, "collision_clearance"),
+            "probe_tool": check_capsules(self.probe_tool, "probe_tool"),
+            "needle_tool": check_capsules(self.needle_tool, "needle_tool"),
+            "tool_clearance": check_length(self.tool_clearance, "tool_clearance"),
+            "enabled": bool(self.collision_gate),
+        }
+
+    def gate(self, fr3_T_panda: np.ndarray) -> CollisionGate:
+        """The collision gate of these fields, with the base-to-base transform (4×4)."""
+        return CollisionGate(fr3_T_panda=fr3_T_panda, **self.gate_arguments())
+
+    def without_gate(self) -> CommandPathConfig:
+        """These settings with the gate off (``collision_gate=False``): it never blocks."""
+        return replace(self, collision_gate=False)
 
     def build(
         self,
@@ -164,11 +300,5 @@ class CommandPathConfig:
             TargetQueue(needle, dt, command_dt, *speeds, PANDA_CARTESIAN_LIMITS),
             WorkspaceLimits(lower, upper),
             WorkspaceLimits(in_panda.min(axis=0), in_panda.max(axis=0)),
-            CollisionGate(
-                np.asarray(self.probe_segment),
-                np.asarray(self.needle_segment),
-                self.collision_radius,
-                self.collision_clearance,
-                fr3_T_panda,
-            ),
+            self.gate(fr3_T_panda),
         )

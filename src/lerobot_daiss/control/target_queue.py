@@ -3,19 +3,36 @@
 Each new target starts a segment from the pose last emitted (so nothing jumps when a
 target arrives mid-interpolation) to the new target; position is LERPed and orientation
 SLERPed (hemisphere-consistent, `SlerpArc`) over ``max(command_period, distance / v_max,
-angle / ω_max)``. Along a segment the interpolation parameter only grows to 1, so the
+angle / ω_max)``. Along a segment the interpolation parameter α only grows to 1, so the
 output never overshoots the target, and no control step moves faster than the caps.
+
+Braking at the workspace faces. Given its arm's `workspace` box (`DualArmCommandPipeline`
+gives each queue its own), the queue heads for a face no faster than the speed from which
+it can stop at that face decelerating at ``face_deceleration`` (`braking_speed`), so a
+target clamped onto a face is reached at rest. Without it the output arrived at the face
+at full speed and stopped dead, a step of the velocity to zero, and the arm following it
+overshot the face by 2–4 mm at 0.25 m/s (tests/control/test_workspace_overshoot.py). The
+braking shortens α's step, never leaves the segment, and only slows the output.
+
+Allocation: `push_validated`, `resume_from` and `step` allocate nothing. The state is
+plain floats and `step` writes into a pose buffer (the queue's own, or ``out``).
 """
 
 from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from lerobot_daiss.control.limits import PANDA_CARTESIAN_LIMITS, CartesianSpeedLimits
-from lerobot_daiss.geometry.pose import Pose
+from lerobot_daiss.control.workspace import WorkspaceLimits
+from lerobot_daiss.geometry.pose import Floats3, Pose, pose_floats
+from lerobot_daiss.geometry.quaternion import Floats4
 from lerobot_daiss.geometry.slerp import SlerpArc
+
+FACE_DECELERATION = 0.6
+"""Default deceleration (m/s²) of the output coming to rest at a workspace face. Far below
+Franka's Cartesian limits (Panda 13, FR3 9 m/s²): what sets it is how closely the arm
+follows its target (the bound is derived in tests/control/test_workspace_overshoot.py).
+From the sim's 0.25 m/s cap, braking starts 52 mm before a face."""
 
 
 class TargetQueue:
@@ -29,11 +46,19 @@ class TargetQueue:
         max_linear_speed: float | None = None,
         max_angular_speed: float | None = None,
         ceiling: CartesianSpeedLimits = PANDA_CARTESIAN_LIMITS,
+        workspace: WorkspaceLimits | None = None,
+        face_deceleration: float = FACE_DECELERATION,
     ):
-        """Periods in s; speed caps in m/s and rad/s, default and upper bound ``ceiling``."""
-        for name, value in (("control_period", control_period), ("command_period", command_period)):
+        """Periods in s; speed caps in m/s and rad/s, default and upper bound ``ceiling``;
+        ``workspace``: the box whose faces the output brakes for (None: no braking);
+        ``face_deceleration`` in m/s²."""
+        for name, value in (
+            ("control_period", control_period),
+            ("command_period", command_period),
+            ("face_deceleration", face_deceleration),
+        ):
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f"{name} must be a positive number of seconds, got {value}")
+                raise ValueError(f"{name} must be a positive number (SI units), got {value}")
         self.control_period = float(control_period)
         self.command_period = float(command_period)
         self.max_linear_speed = _checked_speed(
@@ -42,28 +67,41 @@ class TargetQueue:
         self.max_angular_speed = _checked_speed(
             "max_angular_speed", max_angular_speed, ceiling.angular, "rad/s"
         )
+        self.workspace = workspace
+        """The box (arm base frame) whose faces the output comes to rest at; None: none."""
+        self.face_deceleration = float(face_deceleration)
+        self._arc = SlerpArc((1.0, 0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
+        self._output = Pose.buffer()
         self.reset(start)
 
     def reset(self, pose: Pose) -> None:
         """Hold ``pose``: no segment in progress."""
-        pose = Pose.checked(*pose, name="start")
-        self._current = pose
-        self._start = pose
-        self._goal = pose
-        self._offset = np.zeros(3)
-        self._arc = SlerpArc(pose.quat, pose.quat)
+        position, quat = pose
+        position, quat = pose_floats(position, quat, "start")
+        self._position: Floats3 = position
+        """Emitted by the last `step` (m)."""
+        self._quat: Floats4 = quat
+        self._start: Floats3 = position
+        """The segment: from ``_start`` by ``_offset`` (m) to the goal; rotation on ``_arc``."""
+        self._offset: Floats3 = (0.0, 0.0, 0.0)
+        self._goal_position: Floats3 = position
+        self._goal_quat: Floats4 = quat
+        self._arc.aim(quat, quat)
         self._alpha = 1.0
+        """How far along the segment the output is, 0 → 1."""
         self._d_alpha = 1.0
+        """α's step per control period at the speed caps."""
 
     @property
     def current(self) -> Pose:
-        """The pose emitted by the last `step` (or the start pose)."""
-        return self._current
+        """The pose emitted by the last `step` (or the start pose), in new arrays."""
+        return Pose.buffer().write(self._position, self._quat)
 
     @property
     def goal(self) -> Pose:
-        """The latest target pushed."""
-        return self._goal
+        """The latest target pushed, in new arrays (its quaternion in the hemisphere of
+        the pose its segment started from)."""
+        return Pose.buffer().write(self._goal_position, self._goal_quat)
 
     @property
     def settled(self) -> bool:
@@ -73,46 +111,128 @@ class TargetQueue:
     def push(self, target: Pose) -> None:
         """Start moving from the current emitted pose to ``target``; ValueError on a
         NaN/inf or zero-length target, which then changes nothing."""
-        self.push_validated(Pose.checked(*target, name="target"))
+        position, quat = target
+        position, quat = pose_floats(position, quat, "target")
+        self._aim(position, quat)
+
+    def push_validated(self, target: Pose) -> None:
+        """`push` for a target already validated (by `Pose.checked`, or a `Pose.buffer`
+        written from `pose_floats`); allocates nothing."""
+        position, quat = target.floats()
+        self._aim(position, quat)
+
+    def push_floats(self, position: Floats3, quat: Floats4) -> None:
+        """`push` for a target already validated into plain floats (`pose_floats`: m, unit
+        quaternion); allocates nothing."""
+        self._aim(position, quat)
 
     def resume_from(self, pose: Pose) -> None:
         """Head for the same goal again, from ``pose`` (a validated pose: where the collision
         gate holds the arm). The segment restarts there, so the emitted poses stay
-        continuous and within the caps; the goal is kept."""
-        self._current = pose
-        self.push_validated(self._goal)
+        continuous and within the caps; the goal is kept. Allocates nothing."""
+        self._position, self._quat = pose.floats()
+        self._aim(self._goal_position, self._goal_quat)
 
-    def push_validated(self, target: Pose) -> None:
-        """`push` for a target already passed through `Pose.checked`."""
-        start = self._current
-        arc = SlerpArc(start.quat, target.quat)
-        offset = target.position - start.position
-        distance = math.sqrt(float(offset @ offset))
+    def step(self, out: Pose | None = None) -> Pose:
+        """Advance one control period and return the interpolated target, written into
+        ``out`` (a `Pose.buffer`) or, by default, into the queue's own buffer. The pose
+        returned is overwritten by the next `step` into the same buffer: copy it to keep
+        it. Allocates nothing."""
+        if self._alpha < 1.0:
+            self._advance()
+        return (self._output if out is None else out).write(self._position, self._quat)
+
+    def _aim(self, position: Floats3, quat: Floats4) -> None:
+        """Start a segment from the pose last emitted to ``position``, ``quat``."""
+        sx, sy, sz = self._position
+        tx, ty, tz = position
+        ox, oy, oz = tx - sx, ty - sy, tz - sz
+        arc = self._arc
+        arc.aim(self._quat, quat)
+        distance = math.sqrt(ox * ox + oy * oy + oz * oz)
         angle = 2.0 * arc.theta  # rotation angle is twice the quaternion arc
-        duration = max(
+        duration = _larger(
             self.command_period,
-            distance / self.max_linear_speed,
-            angle / self.max_angular_speed,
+            _larger(distance / self.max_linear_speed, angle / self.max_angular_speed),
         )
-        self._start = start
-        self._goal = Pose(target.position, arc.end)
-        self._arc = arc
-        self._offset = offset
+        self._start = self._position
+        self._offset = (ox, oy, oz)
+        self._goal_position = position
+        self._goal_quat = arc.end_wxyz
         self._alpha = 0.0
         self._d_alpha = self.control_period / duration
 
-    def step(self) -> Pose:
-        """Advance one control period; returns the interpolated target."""
-        if self._alpha >= 1.0:
-            return self._current
-        alpha = min(1.0, self._alpha + self._d_alpha)
+    def _advance(self) -> None:
+        """α's step: at the caps, shortened to brake for the faces ahead."""
+        d_alpha = self._d_alpha
+        if self.workspace is not None:
+            d_alpha = _smaller(d_alpha, self._braking_step())
+        alpha = _smaller(1.0, self._alpha + d_alpha)
         self._alpha = alpha
         if alpha >= 1.0:
-            self._current = self._goal
-            return self._current
-        position = self._start.position + alpha * self._offset
-        self._current = Pose(position, self._arc.at(alpha))
-        return self._current
+            self._position, self._quat = self._goal_position, self._goal_quat
+            return
+        sx, sy, sz = self._start
+        ox, oy, oz = self._offset
+        self._position = (sx + alpha * ox, sy + alpha * oy, sz + alpha * oz)
+        self._quat = self._arc.wxyz_at(alpha)
+
+    def _braking_step(self) -> float:
+        """The largest α step with which, on every axis, the output heads for the face
+        ahead no faster than `braking_speed` for its distance to that face."""
+        ox, oy, oz = self._offset
+        px, py, pz = self._position
+        bx, by, bz = self.workspace.bounds
+        rest = 1.0 - self._alpha
+        return _smaller(
+            self._axis_braking_step(ox, px, bx, rest),
+            _smaller(
+                self._axis_braking_step(oy, py, by, rest),
+                self._axis_braking_step(oz, pz, bz, rest),
+            ),
+        )
+
+    def _axis_braking_step(
+        self, offset: float, position: float, bounds: tuple[float, float], rest: float
+    ) -> float:
+        """α step for one axis: over α ∈ [0, 1] the segment moves ``offset`` (m) along it,
+        ``rest`` of α is left, the output is at ``position`` and the box's faces at
+        ``bounds`` (lower, upper)."""
+        if offset == 0.0:
+            return math.inf
+        if offset > 0.0:
+            size, to_face = offset, bounds[1] - position
+        else:
+            size, to_face = -offset, position - bounds[0]
+        # At least what is left to the goal on this axis: a goal on the face is reached
+        # even when rounding puts the output a hair beyond it.
+        distance = _larger(to_face, rest * size)
+        speed = braking_speed(distance, self.face_deceleration, self.control_period)
+        return speed * self.control_period / size
+
+
+def braking_speed(distance: float, deceleration: float, period: float) -> float:
+    """The highest speed (m/s) from which steps of ``period`` (s), each slower by
+    ``deceleration · period`` (m/s², s), stop within ``distance`` (m).
+
+    Such a stop covers ``d = v²/(2a) + v·Δt/2``, so ``v = √(2ad + (aΔt/2)²) − aΔt/2``: the
+    discrete-time form of ``v = √(2ad)``. An output held to this speed at every tick slows
+    by exactly ``a·Δt`` per tick and arrives with a last step below ``a·Δt²``.
+    """
+    if distance <= 0.0:
+        return 0.0
+    half = 0.5 * deceleration * period
+    return math.sqrt(2.0 * deceleration * distance + half * half) - half
+
+
+def _smaller(a: float, b: float) -> float:
+    """``min(a, b)`` for two floats; the builtin makes an iterator (an allocation) per call."""
+    return a if a <= b else b
+
+
+def _larger(a: float, b: float) -> float:
+    """``max(a, b)`` for two floats, without the builtin's allocation."""
+    return a if a >= b else b
 
 
 def _checked_speed(name: str, value: float | None, ceiling: float, unit: str) -> float:

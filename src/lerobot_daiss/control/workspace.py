@@ -6,6 +6,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from lerobot_daiss.geometry.pose import Floats3
 from lerobot_daiss.geometry.transform import as_position
 
 
@@ -17,7 +18,11 @@ class ClampResult(NamedTuple):
 
 
 class WorkspaceLimits:
-    """Axis-aligned box ``lower ≤ p ≤ upper`` (m, arm base frame); saturates commands."""
+    """Axis-aligned box ``lower ≤ p ≤ upper`` (m, arm base frame); saturates commands.
+
+    `bounds` and `clamp_floats` are the control loop's plain-float forms: they allocate
+    nothing.
+    """
 
     def __init__(self, lower, upper):
         self.lower = as_position(lower, "workspace lower corner")
@@ -27,6 +32,10 @@ class WorkspaceLimits:
                 f"workspace lower corner {self.lower} must be below the upper {self.upper} "
                 "on every axis"
             )
+        lx, ly, lz = self.lower.tolist()
+        ux, uy, uz = self.upper.tolist()
+        self.bounds = ((lx, ux), (ly, uy), (lz, uz))
+        """``(lower, upper)`` (m) on x, y and z, in plain floats."""
 
     def contains(self, position) -> bool:
         p = np.asarray(position, dtype=float)
@@ -37,3 +46,15 @@ class WorkspaceLimits:
         p = as_position(position, "commanded position")
         clamped = np.minimum(np.maximum(p, self.lower), self.upper)
         return ClampResult(clamped, bool((clamped != p).any()))
+
+    def clamp_floats(self, position: Floats3) -> tuple[Floats3, bool]:
+        """`clamp` of a finite position given as floats: ``((x, y, z), clamped)``."""
+        x, y, z = position
+        bx, by, bz = self.bounds
+        cx, cy, cz = _saturate(x, bx), _saturate(y, by), _saturate(z, bz)
+        return (cx, cy, cz), (cx != x or cy != y or cz != z)
+
+
+def _saturate(value: float, bounds: tuple[float, float]) -> float:
+    lower, upper = bounds
+    return lower if value < lower else upper if value > upper else value

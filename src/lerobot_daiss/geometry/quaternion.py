@@ -11,6 +11,12 @@ import math
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+Floats4 = tuple[float, float, float, float]
+"""One quaternion ``(qw, qx, qy, qz)`` in plain floats (the control loop's form)."""
+
+FLOAT64 = np.dtype(np.float64)
+"""The dtype of float arrays (one object: an ``is`` test is the fast path's check)."""
+
 MIN_NORM = 1e-9
 """A quaternion shorter than this has no reliable direction: rejected rather than normalised."""
 _MIN_SQUARED = MIN_NORM * MIN_NORM
@@ -29,21 +35,10 @@ def as_unit_quaternion(q, name: str = "quaternion") -> np.ndarray:
     q = np.asarray(q, dtype=float)
     if q.shape[-1:] != (4,):
         raise ValueError(f"{name} must have 4 components (qw, qx, qy, qz), got shape {q.shape}")
+    if q.ndim == 1:  # the control loop's case: plain floats
+        return np.array(unit_quaternion_floats(q, name))
     if not np.isfinite(q).all():
         raise ValueError(f"{name} has non-finite components: {q}")
-    if q.ndim == 1:  # the control loop's case: plain floats
-        w, x, y, z = q.tolist()
-        squared = w * w + x * x + y * y + z * z
-        if _MIN_SQUARED <= squared < math.inf:
-            return q / math.sqrt(squared)
-        largest = max(abs(w), abs(x), abs(y), abs(z))
-        if largest == 0.0:
-            raise _too_short(name, q, 0.0)
-        w, x, y, z = w / largest, x / largest, y / largest, z / largest
-        scaled_norm = math.sqrt(w * w + x * x + y * y + z * z)  # in [1, 2]
-        if largest < MIN_NORM / scaled_norm:  # ‖q‖ < MIN_NORM, without overflowing
-            raise _too_short(name, q, largest * scaled_norm)
-        return np.array((w, x, y, z)) / scaled_norm
     squared = np.einsum("...i,...i->...", q, q)[..., None]
     if ((squared >= _MIN_SQUARED) & (squared < math.inf)).all():
         return q / np.sqrt(squared)
@@ -55,6 +50,37 @@ def as_unit_quaternion(q, name: str = "quaternion") -> np.ndarray:
     if too_short.any():
         raise _too_short(name, q, float((largest * scaled_norm)[too_short].min()))
     return scaled / scaled_norm
+
+
+def unit_quaternion_floats(q, name: str = "quaternion") -> Floats4:
+    """One quaternion ``(4,)`` as its unit quaternion ``(qw, qx, qy, qz)`` in plain floats.
+
+    The rules of `as_unit_quaternion`. For a float64 array (the control loop's case) no
+    array or list is made: the 1 kHz command path validates with it without allocating.
+    """
+    if type(q) is np.ndarray and q.dtype is FLOAT64 and q.shape == (4,):
+        w, x, y, z = q.item(0), q.item(1), q.item(2), q.item(3)
+    else:
+        array = np.asarray(q, dtype=float)
+        if array.shape != (4,):
+            raise ValueError(
+                f"{name} must have 4 components (qw, qx, qy, qz), got shape {array.shape}"
+            )
+        w, x, y, z = array.tolist()
+    if not (math.isfinite(w) and math.isfinite(x) and math.isfinite(y) and math.isfinite(z)):
+        raise ValueError(f"{name} has non-finite components: {np.asarray(q, dtype=float)}")
+    squared = w * w + x * x + y * y + z * z
+    if _MIN_SQUARED <= squared < math.inf:
+        norm = math.sqrt(squared)
+        return w / norm, x / norm, y / norm, z / norm
+    largest = max(abs(w), abs(x), abs(y), abs(z))
+    if largest == 0.0:
+        raise _too_short(name, np.asarray(q, dtype=float), 0.0)
+    w, x, y, z = w / largest, x / largest, y / largest, z / largest
+    scaled_norm = math.sqrt(w * w + x * x + y * y + z * z)  # in [1, 2]
+    if largest < MIN_NORM / scaled_norm:  # ‖q‖ < MIN_NORM, without overflowing
+        raise _too_short(name, np.asarray(q, dtype=float), largest * scaled_norm)
+    return w / scaled_norm, x / scaled_norm, y / scaled_norm, z / scaled_norm
 
 
 def _too_short(name: str, q: np.ndarray, norm: float) -> ValueError:

@@ -3,7 +3,7 @@
 `SimulationConfig` is the one definition of the simulation's rates, image sizes and
 episode length: the Robot's ``sim`` backend (``--robot.sim.simulation.*``), the gym env and
 ``--env.type=daiss`` all build theirs from it. The command path (speed caps, workspace,
-collision cylinders) and the procedure monitor (phase tracker, planner, ultrasound
+collision capsules) and the procedure monitor (phase tracker, planner, ultrasound
 detector) are nested configs of their own, shared with the real arms.
 """
 
@@ -51,7 +51,9 @@ class SimulationConfig:
     prior_error_m: tuple[float, float] = (0.003, 0.006)
     """Range of the pre-operative target estimate's error (m): a random direction."""
     command_path: CommandPathConfig = field(default_factory=CommandPathConfig)
-    """Speed caps, workspace box and collision cylinders of the simulated arms."""
+    """Speed caps, workspace box and collision capsules of the simulated arms: the arm
+    cylinders and the tools' capsules (probe head, needle shaft), whose defaults are sized
+    on the simulated tools (sim_assets/fr3.xml, panda.xml)."""
     monitor: MonitorConfig = field(default_factory=MonitorConfig)
     """Phase tracker, needle planner and ultrasound detector."""
 

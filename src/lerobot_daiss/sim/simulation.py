@@ -145,7 +145,7 @@ class DaissSimulation:
         except ValueError:
             accepted = False
         for _ in range(self.config.ticks_per_step):
-            result = self.pipeline.tick()
+            result = self.pipeline.tick(*self.measured_tool_poses())  # gate sweeps the lag
             self.controller.step({"probe": result.probe, "needle": result.needle})
         self.collisions += self.scene_arm_contacts() > 0
         self.time_s += 1.0 / self.config.policy_rate_hz

@@ -15,7 +15,7 @@ import numpy as np
 
 from lerobot_daiss.clinician.scripted_clinician import nominal_fr3_T_panda
 from lerobot_daiss.control import CollisionGate, DualArmCommandPipeline, WorkspaceLimits
-from lerobot_daiss.geometry import Pose, check_rigid_transform, make_transform
+from lerobot_daiss.geometry import Pose, check_rigid_transform, make_transform, segment_distance
 from lerobot_daiss.perception import ImagingGeometry
 from lerobot_daiss.sim.config_simulation import SimulationConfig
 from lerobot_daiss.sim.phantom import PhantomSpec
@@ -143,11 +143,24 @@ class SceneGeometry:
         return corners, texcoords
 
     def collision_cylinders(self, probe: Pose, needle: Pose) -> tuple[np.ndarray, float]:
-        """The gate's two centre segments (2, 2, 3) in the FR3 base and their clearance
-        ``d_min − (2r + c)`` (m; negative: the gate would block this pair). ``probe`` in the
-        FR3 base, ``needle`` in the Panda base, as the gate takes them."""
-        segments = np.stack(self.gate.segments(probe, needle))
-        return segments, self.gate.distance(probe, needle) - self.gate.threshold
+        """The gate's two arm cylinders' centre segments (2, 2, 3) in the FR3 base and their
+        clearance ``d_min − (2r + c)`` (m; negative: the gate would block this pair). ``probe``
+        in the FR3 base, ``needle`` in the Panda base, as the gate takes them. The tools'
+        capsules: `collision_capsules`."""
+        probe_segment, needle_segment = self.gate.segments(probe, needle)
+        d_min = segment_distance(*probe_segment, *needle_segment)[0]
+        return np.stack((probe_segment, needle_segment)), d_min - self.gate.threshold
+
+    def collision_capsules(self, probe: Pose, needle: Pose) -> tuple[np.ndarray, np.ndarray, float]:
+        """All the gate's capsules: segments (n, 2, 3) in the FR3 base (the probe's arm
+        cylinder, its tool capsules, then the needle's), their radii (n,), and the pair's
+        margin: the smallest ``gap − clearance`` over the (probe, needle) capsule pairs (m;
+        negative: the gate would block this pair, lag aside). Poses as in
+        `collision_cylinders`."""
+        probe_capsules, needle_capsules = self.gate.capsules(probe, needle)
+        radii = np.concatenate((self.gate.probe_radii, self.gate.needle_radii))
+        margin = float((self.gate.gaps(probe, needle) - self.gate.pair_clearance).min())
+        return np.concatenate((probe_capsules, needle_capsules)), radii, margin
 
 
 def capsule_poses(segments: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -158,6 +158,7 @@ class DualArmControlLoop:
     def _run(self) -> None:
         """The thread: tick, command both arms, sleep to the next period."""
         tick = self.pipeline.tick
+        read_probe, read_needle = self.probe_arm.read_state, self.needle_arm.read_state
         command_probe = self.probe_arm.command_tool_pose
         command_needle = self.needle_arm.command_tool_pose
         lock = self._lock
@@ -167,8 +168,9 @@ class DualArmControlLoop:
         deadline = clock()
         try:
             while not stop_requested():
-                with lock:
-                    result = tick()
+                probe_measured, needle_measured = read_probe().tool_tip, read_needle().tool_tip
+                with lock:  # the gate sweeps the targets over the measured arms' lag
+                    result = tick(probe_measured, needle_measured)
                 command_probe(result.probe)
                 command_needle(result.needle)
                 self._last_result = result

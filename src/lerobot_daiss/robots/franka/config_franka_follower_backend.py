@@ -33,7 +33,11 @@ class FrankaFollowerConfig:
     """Rate of `send_action` calls (the record/policy fps): each command is interpolated
     over at least one such period."""
     command_path: CommandPathConfig = field(default_factory=CommandPathConfig)
-    """Speed caps, workspace box and collision cylinders of the real arms."""
+    """Speed caps, workspace box and collision capsules of the real arms. The tool capsules
+    default to the simulated tools' dimensions (``probe_tool``: the probe head,
+    ``needle_tool``: a 12 cm shaft of radius 0.6 mm): measure the real probe and needle and
+    set them (``--robot.franka.command_path.probe_tool=…``), each row
+    ``x0 y0 z0 x1 y1 z1 radius`` in m, tool-tip frame."""
     prior_target: list[float] = field(default_factory=lambda: [0.5, 0.0, 0.04])
     """Pre-operative target estimate (FR3 base frame, m), e.g. from CT registration."""
     surface_height: float = 0.07

@@ -1,0 +1,232 @@
+"""The control tick allocates nothing in steady state (issue #13, item 9).
+
+Counted, never timed. Per call, the bytes tracemalloc sees allocated above what was live
+when the call began (its peak; any allocation in the call raises it, even one freed before
+the call returns), and over 1000 calls the net change of live blocks
+(`sys.getallocatedblocks`). Python's free lists (floats, small tuples) hand out recycled
+objects without allocating, so tracemalloc does not count them, and rightly: they cost no
+allocator call.
+
+The collision gate (control/collision_gate.py) still allocates per `filter`, 0.6–1.6 kB
+at peak when this was written: its `GateResult`, a generator in placing the needle, tuple
+iterators, and numpy views and reductions in its exact check. So the pipeline is measured
+with `ReferenceKeepingGate`, a stand-in that allocates nothing and, like the real gate,
+keeps the poses it executed by reference; the last test measures the real gate and is
+expected to fail (strict xfail) until the gate allocates nothing either.
+"""
+
+import gc
+import itertools
+import sys
+import tracemalloc
+
+import numpy as np
+import pytest
+
+from lerobot_daiss.control import (
+    CollisionGate,
+    DualArmCommandPipeline,
+    TargetQueue,
+    WorkspaceLimits,
+)
+from lerobot_daiss.geometry import Pose, make_transform, quaternion
+
+CALLS = 1000
+DOWN = np.array([0.0, 1.0, 0.0, 0.0])
+BOX = ([0.2, -0.4, 0.05], [0.8, 0.4, 0.6])
+
+
+def allocations(call, calls: int = CALLS) -> tuple[int, int]:
+    """``(bytes, blocks)``: the most bytes one call allocated (transiently or not), and the
+    net change of live memory blocks over ``calls`` calls, after a warm-up."""
+    for _ in range(200):
+        call()
+    gc.disable()
+    try:
+        tracemalloc.start()
+        try:
+            reset_peak, traced = tracemalloc.reset_peak, tracemalloc.get_traced_memory
+            most = 0
+            for _ in itertools.repeat(None, calls):
+                reset_peak()
+                call()
+                current, peak = traced()
+                most = max(most, peak - current)
+        finally:
+            tracemalloc.stop()
+        baseline = _net_blocks(lambda: None, calls)
+        return most, _net_blocks(call, calls) - baseline
+    finally:
+        gc.enable()
+
+
+def _net_blocks(call, calls: int) -> int:
+    before = sys.getallocatedblocks()
+    for _ in itertools.repeat(None, calls):
+        call()
+    return sys.getallocatedblocks() - before
+
+
+class _Gated:
+    __slots__ = ("d_min", "needle", "needle_blocked", "probe", "probe_blocked")
+
+
+class ReferenceKeepingGate:
+    """Stands in for `CollisionGate` without allocating: executes every pair, or holds the
+    needle on the pose it last executed (``hold_needle``). Like the real gate it keeps the
+    executed poses by reference and returns them while it holds, so a pipeline that
+    overwrote a held pose would be caught by the hold tests below."""
+
+    def __init__(self, hold_needle: bool = False):
+        self.hold_needle = hold_needle
+        self.result = _Gated()
+        self.held: tuple[Pose, Pose] | None = None
+
+    def reset(self, probe: Pose, needle: Pose) -> float:
+        self.held = (probe, needle)
+        return 1.0
+
+    def filter(self, probe: Pose, needle: Pose, probe_measured=None, needle_measured=None):
+        result = self.result
+        held_needle = self.held[1]
+        result.probe, result.probe_blocked = probe, False
+        if self.hold_needle:
+            result.needle, result.needle_blocked = held_needle, True
+        else:
+            result.needle, result.needle_blocked = needle, False
+        result.d_min = 1.0
+        self.held = (result.probe, result.needle)
+        return result
+
+
+def start_poses() -> tuple[Pose, Pose]:
+    return Pose(np.array([0.5, -0.1, 0.3]), DOWN), Pose(np.array([0.5, 0.1, 0.3]), DOWN)
+
+
+def make_pipeline(gate) -> DualArmCommandPipeline:
+    probe, needle = start_poses()
+    return DualArmCommandPipeline(
+        TargetQueue(probe, 1e-3, 1 / 60),
+        TargetQueue(needle, 1e-3, 1 / 60),
+        WorkspaceLimits(*BOX),
+        WorkspaceLimits(*BOX),
+        gate,
+    )
+
+
+def submitting(pipeline: DualArmCommandPipeline, commands: list[tuple[Pose, Pose]]):
+    """A call submitting the next of ``commands`` (cycled). (Not ``submit(*pair)``: a call
+    with ``*`` makes a bound-method object, an allocation of the test's own.)"""
+    pairs = itertools.cycle(commands)
+    submit = pipeline.submit
+
+    def submit_next():
+        probe, needle = next(pairs)
+        submit(probe, needle)
+
+    return submit_next
+
+
+def jittered_commands(n: int = 64) -> list[tuple[Pose, Pose]]:
+    """Command pairs a few mm about the start poses, tilted a little (float64 arrays, as
+    every caller sends)."""
+    rng = np.random.default_rng(0)
+    probe, needle = start_poses()
+    quats = quaternion.as_unit_quaternion(DOWN + 0.05 * rng.standard_normal((n, 2, 4)))
+    return [
+        (
+            Pose(probe.position + 0.005 * rng.standard_normal(3), quats[i, 0]),
+            Pose(needle.position + 0.005 * rng.standard_normal(3), quats[i, 1]),
+        )
+        for i in range(n)
+    ]
+
+
+def test_a_queue_step_allocates_nothing_mid_segment():
+    """A long segment: every step measured interpolates."""
+    probe, _ = start_poses()
+    queue = TargetQueue(probe, 1e-3, 1 / 60, 0.01, 0.01)
+    tilted = quaternion.as_unit_quaternion([0.1, 1.0, 0.2, 0.0])
+    queue.push(Pose(np.array([0.79, 0.3, 0.59]), tilted))
+    assert allocations(queue.step) == (0, 0)
+    assert not queue.settled
+
+
+def test_a_braking_queue_step_into_a_buffer_allocates_nothing():
+    """The same towards a face of the box (every step brakes), written into a buffer."""
+    probe, _ = start_poses()
+    queue = TargetQueue(probe, 1e-3, 1 / 60, 0.01, 0.01, workspace=WorkspaceLimits(*BOX))
+    tilted = quaternion.as_unit_quaternion([0.1, 1.0, 0.2, 0.0])
+    queue.push(Pose(np.array([0.79, 0.3, 0.59]), tilted))
+    out = Pose.buffer()
+    assert allocations(lambda: queue.step(out)) == (0, 0)
+    assert not queue.settled
+
+
+def test_a_settled_queue_step_and_a_push_allocate_nothing():
+    probe, _ = start_poses()
+    queue = TargetQueue(probe, 1e-3, 1 / 60)
+    assert allocations(queue.step) == (0, 0)
+    target = Pose(np.array([0.52, -0.1, 0.31]), quaternion.as_unit_quaternion([0.1, 1, 0, 0]))
+    assert allocations(lambda: queue.push_validated(target)) == (0, 0)
+    assert allocations(lambda: queue.resume_from(target)) == (0, 0)
+
+
+def test_submit_allocates_nothing():
+    pipeline = make_pipeline(ReferenceKeepingGate())
+    assert allocations(submitting(pipeline, jittered_commands())) == (0, 0)
+
+
+def test_a_tick_of_the_pipeline_allocates_nothing_the_gate_aside():
+    """Steady state at 1 kHz with a new command every tick (the benchmark's worst case):
+    submit, then tick."""
+    pipeline = make_pipeline(ReferenceKeepingGate())
+    submit = submitting(pipeline, jittered_commands())
+
+    def submit_and_tick():
+        submit()
+        pipeline.tick()
+
+    assert allocations(pipeline.tick) == (0, 0)
+    assert allocations(submit_and_tick) == (0, 0)
+
+
+def test_a_tick_holding_an_arm_allocates_nothing_and_keeps_the_held_pose():
+    """The gate holds the needle every tick: its queue resumes from the held pose each
+    tick, and the held pose the gate returns is never written over."""
+    gate = ReferenceKeepingGate(hold_needle=True)
+    pipeline = make_pipeline(gate)
+    submit = submitting(pipeline, jittered_commands())
+    held = gate.held[1].copy()
+
+    def submit_and_tick():
+        submit()
+        result = pipeline.tick()
+        assert result.needle_blocked
+
+    assert allocations(submit_and_tick) == (0, 0)
+    result = pipeline.tick()
+    np.testing.assert_array_equal(result.needle.position, held.position)
+    np.testing.assert_array_equal(result.needle.quat, held.quat)
+    assert not np.array_equal(result.probe.position, start_poses()[0].position)  # moving
+
+
+@pytest.mark.xfail(
+    reason="the collision gate still allocates per filter (GateResult, numpy views, ufunc "
+    "buffers): to be fixed in control/collision_gate.py",
+    strict=True,
+)
+def test_a_tick_with_the_collision_gate_allocates_nothing():
+    probe_axis = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -0.2]])
+    fr3_T_panda = make_transform(quaternion.to_matrix([0.0, 0.0, 0.0, 1.0]), [1.0, 0.0, 0.0])
+    gate = CollisionGate(probe_axis, probe_axis, 0.03, 0.01, fr3_T_panda)
+    probe, _ = start_poses()
+    needle = Pose(np.array([0.5, 0.15, 0.3]), DOWN)  # Panda base: 0.25 m from the probe
+    pipeline = DualArmCommandPipeline(
+        TargetQueue(probe, 1e-3, 1 / 60),
+        TargetQueue(needle, 1e-3, 1 / 60),
+        WorkspaceLimits(*BOX),
+        WorkspaceLimits(*BOX),
+        gate,
+    )
+    assert allocations(pipeline.tick) == (0, 0)
