@@ -252,3 +252,26 @@ def test_the_pose_the_gate_holds_is_never_written_over():
         else:
             executed = result.needle.copy()
     assert held > 50
+
+
+def test_the_face_deceleration_is_a_command_path_setting():
+    """``face_deceleration`` reaches both queues; a stop at a face takes ``v / a``: at
+    0.25 m/s and 0.5 m/s² the output spends at least 0.5 s (30 ticks at 60 Hz) below full
+    speed before the face, at 5 m/s² only 0.05 s."""
+    box = ((0.3, -0.25, 0.02), (0.8, 0.3, 0.45))
+    down = np.array([0.0, 1.0, 0.0, 0.0])
+    slow_ticks = {}
+    for deceleration in (0.5, 5.0):
+        path = CommandPathConfig(face_deceleration=deceleration, workspace_world=box)
+        probe = Pose(np.array([0.5, 0.0, 0.2]), down)
+        pipeline = path.build(probe, needle0(), np.eye(4), control_rate_hz=60, command_rate_hz=15)
+        assert pipeline.probe_queue.face_deceleration == deceleration
+        assert pipeline.needle_queue.face_deceleration == deceleration
+        pipeline.submit(Pose(np.array([0.9, 0.0, 0.2]), down), needle0())  # clamped at x = 0.8
+        x = [pipeline.tick().probe.position[0] for _ in range(200)]
+        speeds = np.diff(x) * 60
+        assert x[-1] == pytest.approx(0.8, abs=1e-9)
+        slow_ticks[deceleration] = int(np.sum((speeds > 1e-6) & (speeds < 0.25 - 1e-6)))
+    assert slow_ticks[0.5] >= 30 > slow_ticks[5.0]
+    with pytest.raises(ValueError, match="face_deceleration"):
+        CommandPathConfig(face_deceleration=0.0)

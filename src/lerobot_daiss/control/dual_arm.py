@@ -39,7 +39,7 @@ from lerobot_daiss.control.collision_gate import (
     check_segment,
 )
 from lerobot_daiss.control.limits import FR3_CARTESIAN_LIMITS, PANDA_CARTESIAN_LIMITS
-from lerobot_daiss.control.target_queue import TargetQueue
+from lerobot_daiss.control.target_queue import FACE_DECELERATION, TargetQueue
 from lerobot_daiss.control.workspace import WorkspaceLimits
 from lerobot_daiss.geometry.pose import Pose, pose_floats
 from lerobot_daiss.geometry.transform import check_rigid_transform, invert_transform
@@ -218,6 +218,10 @@ class CommandPathConfig:
     max_linear_speed: float = 0.25
     """Target-queue speed caps (m/s, rad/s), at most Franka's limits."""
     max_angular_speed: float = 1.0
+    face_deceleration: float = FACE_DECELERATION
+    """Deceleration (m/s²) at which a tool tip comes to rest at a workspace face
+    (`TargetQueue`): lower keeps the arm's overshoot past the face smaller, higher lets it
+    travel at full speed closer to the face."""
     workspace_world: tuple[tuple[float, ...], tuple[float, ...]] = (
         (0.3, -0.25, 0.02),
         (0.8, 0.3, 0.45),
@@ -253,6 +257,10 @@ class CommandPathConfig:
     (``daiss-safety-eval --no-gate``); the model above is still validated."""
 
     def __post_init__(self) -> None:
+        if not (np.isfinite(self.face_deceleration) and self.face_deceleration > 0.0):
+            raise ValueError(
+                f"face_deceleration must be a positive number of m/s², got {self.face_deceleration}"
+            )
         self.gate_arguments()  # raises ValueError naming a bad collision field
 
     def gate_arguments(self) -> dict:
@@ -295,9 +303,10 @@ class CommandPathConfig:
         panda_T_fr3 = invert_transform(fr3_T_panda)
         in_panda = corners @ panda_T_fr3[:3, :3].T + panda_T_fr3[:3, 3]
         speeds = (self.max_linear_speed, self.max_angular_speed)
+        braking = {"face_deceleration": self.face_deceleration}
         return DualArmCommandPipeline(
-            TargetQueue(probe, dt, command_dt, *speeds, FR3_CARTESIAN_LIMITS),
-            TargetQueue(needle, dt, command_dt, *speeds, PANDA_CARTESIAN_LIMITS),
+            TargetQueue(probe, dt, command_dt, *speeds, FR3_CARTESIAN_LIMITS, **braking),
+            TargetQueue(needle, dt, command_dt, *speeds, PANDA_CARTESIAN_LIMITS, **braking),
             WorkspaceLimits(lower, upper),
             WorkspaceLimits(in_panda.min(axis=0), in_panda.max(axis=0)),
             self.gate(fr3_T_panda),
