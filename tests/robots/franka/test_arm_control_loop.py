@@ -113,8 +113,8 @@ class FakeArm:
             raise self.failure
         if self.slow_commands is None or len(self.commands) in self.slow_commands:
             self.sleep(self.command_time)
-        self.commands.append(pose)
-        self.tool_tip = pose
+        self.commands.append(pose.copy())  # the pipeline reuses its pose buffers
+        self.tool_tip = self.commands[-1]
 
     def stop(self) -> None:
         self.commands_at_stop.append(len(self.commands))
@@ -144,6 +144,22 @@ def test_start_holds_each_arms_measured_pose(fakes):
     assert loop.is_running and loop.error is None
     assert loop.ticks >= 5  # late ticks: test_late_ticks_are_exactly_the_overrunning_ones
     np.testing.assert_allclose(loop.last_result.probe.position, PROBE_MEASURED.position)
+
+
+@pytest.mark.timeout(30)
+def test_last_result_is_a_snapshot_the_next_ticks_do_not_change(fakes):
+    """The pipeline rewrites one result object every tick; `last_result` hands out a copy,
+    so a target read from another thread stays what it was while the arm moves on."""
+    loop, probe, _ = fakes
+    loop.start()
+    assert wait_for(lambda: loop.ticks >= 2)
+    snapshot = loop.last_result
+    before = snapshot.probe.position.copy()
+    goal = Pose(PROBE_MEASURED.position + [0.0, 0.0, 0.02], PROBE_MEASURED.quat)
+    loop.submit(goal, NEEDLE_MEASURED)
+    assert wait_for(lambda: loop.last_result.probe.position[2] > before[2] + 0.005)
+    np.testing.assert_array_equal(snapshot.probe.position, before)
+    assert snapshot is not loop.last_result
 
 
 @pytest.mark.timeout(30)

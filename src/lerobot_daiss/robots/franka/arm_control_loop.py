@@ -16,8 +16,7 @@ import math
 import threading
 import time
 
-from lerobot_daiss.control.collision_gate import GateResult
-from lerobot_daiss.control.dual_arm import DualArmCommandPipeline, SubmitResult
+from lerobot_daiss.control.dual_arm import DualArmCommandPipeline, SubmitResult, TickResult
 from lerobot_daiss.geometry import Pose
 from lerobot_daiss.robots.franka.arm_driver import ArmDriver, ArmDriverError
 
@@ -78,7 +77,7 @@ class DualArmControlLoop:
         self._stop_requested = threading.Event()
         self._thread: threading.Thread | None = None
         self._error: Exception | None = None
-        self._last_result: GateResult | None = None
+        self._last_result: TickResult | None = None
 
     @property
     def is_running(self) -> bool:
@@ -91,10 +90,13 @@ class DualArmControlLoop:
         return self._error
 
     @property
-    def last_result(self) -> GateResult | None:
-        """The targets of the latest tick (each in its arm's base frame), with the gate's
-        ``d_min`` and blocked flags; None before the first tick."""
-        return self._last_result
+    def last_result(self) -> TickResult | None:
+        """A copy of the latest tick's result: the targets (each in its arm's base frame),
+        the gate's ``d_min`` and blocked flags; None before the first tick. A copy because
+        the pipeline rewrites its one result object at every tick."""
+        with self._lock:
+            result = self._last_result
+            return None if result is None else result.copy()
 
     def start(self) -> None:
         """Hold both arms' measured tool-tip poses and start streaming.
@@ -171,9 +173,9 @@ class DualArmControlLoop:
                 probe_measured, needle_measured = read_probe().tool_tip, read_needle().tool_tip
                 with lock:  # the gate sweeps the targets over the measured arms' lag
                     result = tick(probe_measured, needle_measured)
+                    self._last_result = result
                 command_probe(result.probe)
                 command_needle(result.needle)
-                self._last_result = result
                 self.ticks += 1
                 deadline += period
                 remaining = deadline - clock()
