@@ -202,8 +202,8 @@ def test_counters_count_clamped_rejected_and_blocked_commands():
 
 
 def test_arms_in_contact_fail_with_a_collision():
-    """Without the gate (zero cylinders) the probe driven onto the needle touches it."""
-    no_gate = CommandPathConfig(collision_radius=0.0, collision_clearance=0.0)
+    """Without the gate the probe driven onto the needle touches it."""
+    no_gate = CommandPathConfig().without_gate()
     env = make_env(45 / 15, command_path=no_gate)
     obs, _ = env.reset(seed=1)
     needle = env.unwrapped.sim.needle_in_fr3(Pose.from_vector(obs["agent_pos"][7:14]))
