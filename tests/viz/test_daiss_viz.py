@@ -283,3 +283,43 @@ def test_a_dataset_without_daiss_features_gets_the_generic_view_and_one_line(tmp
     contents = RecordingContents(out)
     assert not any(e.startswith(f"/{entities.WORLD}") for e in contents.entities())
     assert {"/state", "/action"} <= contents.entities()  # lerobot-dataset-viz's layout
+
+
+def test_tool_capsules_are_the_gates_with_the_whole_margin(recorded):
+    """The probe head's and needle shaft's capsules are drawn with their own radii where the
+    config puts them in each tool-tip frame, and the plotted margin is the smallest
+    ``gap − clearance`` over every capsule pair (c with an arm cylinder, the tool clearance
+    between tools), computed here from the config alone."""
+    named, rrd = recorded[1][0]
+    path = CommandPathConfig()
+    probe_rows, needle_rows = np.asarray(path.probe_tool), np.asarray(path.needle_tool)
+    probe_p, probe_q = pose(named, "observation.state", "probe")
+    needle_p, needle_q = pose(named, "observation.state", "needle")
+    _, starts = rrd.array(entities.COLLISION_TOOLS, "Capsules3D:translations")
+    _, radii = rrd.array(entities.COLLISION_TOOLS, "Capsules3D:radii")
+    _, margin = rrd.array(entities.TOOL_MARGIN, "Scalars:scalars")
+    for t in range(EPISODE_LEN[0]):
+        rot = quaternion.to_matrix(probe_q[t] / np.linalg.norm(probe_q[t]))
+        tip, needle_rot = nominal_panda_in_fr3(
+            needle_p[t], needle_q[t] / np.linalg.norm(needle_q[t])
+        )
+
+        def placed(segment, rows, rot, tip):
+            ends = [np.asarray(segment)] + [r[:6].reshape(2, 3) for r in rows]
+            return [e @ rot.T + tip for e in ends]
+
+        probe = placed(path.probe_segment, probe_rows, rot, probe_p[t])
+        needle = placed(path.needle_segment, needle_rows, needle_rot, tip)
+        probe_r = [path.collision_radius, *probe_rows[:, 6]]
+        needle_r = [path.collision_radius, *needle_rows[:, 6]]
+        np.testing.assert_allclose(starts[t], [c[0] for c in probe[1:] + needle[1:]], atol=1e-5)
+        np.testing.assert_allclose(radii[t], [*probe_r[1:], *needle_r[1:]], atol=1e-7)
+        expected = min(
+            segment_distance(*a, *b)[0]
+            - ra
+            - rb
+            - (path.collision_clearance if 0 in (i, j) else path.tool_clearance)
+            for i, (a, ra) in enumerate(zip(probe, probe_r, strict=True))
+            for j, (b, rb) in enumerate(zip(needle, needle_r, strict=True))
+        )
+        assert margin[t, 0] == pytest.approx(expected, abs=1e-6)

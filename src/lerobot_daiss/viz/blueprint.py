@@ -1,10 +1,11 @@
 """The Rerun layout of the DAISS view: nothing to click before it shows the procedure.
 
 Left: the 3-D work cell in the FR3 base frame (tool paths drawn up to the time cursor)
-above the phase timeline, the phase's loss weight and the collision clearance. Right: the
-ultrasound, wrist and overhead images above each arm's commanded vs measured tool tip. With
-``events`` (rollouts, live followers): the safety counters beside the clearance and the text
-log of safety events, notes and the outcome under the tool tips.
+above the phase timeline, the phase's loss weight, the arm cylinders' clearance and the
+whole margin (tool capsules included). Right: the ultrasound, wrist and overhead images
+above each arm's commanded vs measured tool tip. With ``events`` (rollouts, live
+followers): the safety counters beside the clearance and the text log of safety events,
+notes and the outcome under the tool tips.
 """
 
 from __future__ import annotations
@@ -52,7 +53,9 @@ def daiss_blueprint(
     )
     series = [
         rrb.TimeSeriesView(origin="plots/phase", name="phase id and loss weight"),
-        rrb.TimeSeriesView(origin=entities.CLEARANCE, name="collision clearance (m)"),
+        rrb.TimeSeriesView(
+            origin=entities.SAFETY_PLOTS, name="arm-cylinder clearance, whole margin (m)"
+        ),
     ]
     if events:
         series.append(rrb.TimeSeriesView(origin="plots/events", name="safety counters"))

@@ -33,6 +33,10 @@ time cursor, so together they draw the path travelled so far."""
 COMMANDS = "world/commands"
 """Commanded (action) tool-tip positions, FR3 base frame."""
 COLLISION_CYLINDERS = "world/collision_cylinders"
+"""The gate's two arm cylinders (radius r), coloured by their clearance."""
+COLLISION_TOOLS = "world/collision_tools"
+"""The gate's tool capsules (probe head, needle shaft) with their own radii, coloured by the
+pair's whole margin (`TOOL_MARGIN`)."""
 PLAN_POINTS = "world/plan/points"
 PLAN_LINE = "world/plan/line"
 
@@ -40,8 +44,12 @@ PHASE = "phase"
 """A `StateChange` at each phase switch (the phase's name)."""
 PHASE_ID = "plots/phase/id"
 LOSS_WEIGHT = "plots/phase/loss_weight"
-CLEARANCE = "plots/safety/clearance"
+SAFETY_PLOTS = "plots/safety"
+CLEARANCE = f"{SAFETY_PLOTS}/clearance"
 """Collision-cylinder distance minus ``2r + c`` (m): the gate blocks below zero."""
+TOOL_MARGIN = f"{SAFETY_PLOTS}/margin"
+"""The smallest ``gap − clearance`` over every (probe capsule, needle capsule) pair, tools
+included (m, no lag): the gate blocks below zero."""
 TIP_MEASURED = {arm: f"plots/{arm}/measured" for arm in ARMS}
 TIP_COMMANDED = {arm: f"plots/{arm}/commanded" for arm in ARMS}
 CAMERA = {camera: f"cameras/{camera}" for camera in IMAGE_KEYS}

@@ -255,6 +255,7 @@ class DaissFrameLogger:
             ),
         )
         rec.log(entities.CLEARANCE, rr.Scalars(clearance))
+        self._log_tool_capsules(measured["probe"], measured["needle"])
 
         entry, target = state[_PLAN_IN_STATE].reshape(2, 3)
         rec.log(
@@ -269,6 +270,27 @@ class DaissFrameLogger:
             self.log_action(action)
         if images:
             self._log_images(images)
+
+    def _log_tool_capsules(self, probe: Pose, needle: Pose) -> None:
+        """The gate's tool capsules at these measured poses (probe FR3 base, needle Panda
+        base) and the pair's whole margin."""
+        scene, rec = self.scene, self.recording
+        segments, radii, margin = scene.collision_capsules(probe, needle)
+        arm_cylinders = [0, len(scene.gate.probe_radii)]
+        tools = np.delete(np.arange(len(radii)), arm_cylinders)
+        if len(tools):
+            starts, quats, lengths = capsule_poses(segments[tools])
+            rec.log(
+                entities.COLLISION_TOOLS,
+                rr.Capsules3D(
+                    lengths=lengths,
+                    radii=radii[tools],
+                    translations=starts,
+                    quaternions=xyzw(quats),
+                    colors=[(*clearance_color(margin, scene.gate.threshold), CYLINDER_ALPHA)],
+                ),
+            )
+        rec.log(entities.TOOL_MARGIN, rr.Scalars(margin))
 
     def _set_time(self) -> None:
         """Both timelines at the current frame, in the calling thread (Rerun's time is
