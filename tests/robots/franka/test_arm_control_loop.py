@@ -150,7 +150,7 @@ def test_start_holds_each_arms_measured_pose(fakes):
 def test_last_result_is_a_snapshot_the_next_ticks_do_not_change(fakes):
     """The pipeline rewrites one result object every tick; `last_result` hands out a copy,
     so a target read from another thread stays what it was while the arm moves on."""
-    loop, probe, _ = fakes
+    loop, _, _ = fakes
     loop.start()
     assert wait_for(lambda: loop.ticks >= 2)
     snapshot = loop.last_result
