@@ -182,13 +182,14 @@ def test_a_needle_shaft_crossing_the_probe_body_is_blocked():
     crossing = needle_pointing([0.47, 0.0, 0.17], [-1.0, 0.0, -1.0])
     for g in (gate, old):
         g.reset(PROBE, start)
-    assert old.filter(PROBE, crossing) == (
+    passed = old.filter(PROBE, crossing)
+    assert (passed.probe, passed.needle, passed.probe_blocked, passed.needle_blocked) == (
         PROBE,
         crossing,
-        pytest.approx(0.0626, abs=1e-3),
         False,
         False,
     )
+    assert passed.d_min == pytest.approx(0.0626, abs=1e-3)
     result = gate.filter(PROBE, crossing)
     assert result.needle_blocked and not result.probe_blocked
     assert result.needle is start

@@ -7,12 +7,11 @@ the call returns), and over 1000 calls the net change of live blocks
 objects without allocating, so tracemalloc does not count them, and rightly: they cost no
 allocator call.
 
-The collision gate (control/collision_gate.py) still allocates per `filter`, 0.6–1.6 kB
-at peak when this was written: its `GateResult`, a generator in placing the needle, tuple
-iterators, and numpy views and reductions in its exact check. So the pipeline is measured
-with `ReferenceKeepingGate`, a stand-in that allocates nothing and, like the real gate,
-keeps the poses it executed by reference; the last test measures the real gate and is
-expected to fail (strict xfail) until the gate allocates nothing either.
+The pipeline's own steps are measured with `ReferenceKeepingGate`, a stand-in that allocates
+nothing and, like the real gate, keeps the poses it executed by reference (so the hold
+tests can catch a pipeline writing over a held pose); the last tests measure the real
+`CollisionGate`, configured as the simulation's (`CommandPathConfig`), on both of its
+paths: the coarse check that lets arms far apart pass, and the exact capsule check.
 """
 
 import gc
@@ -25,6 +24,7 @@ import pytest
 
 from lerobot_daiss.control import (
     CollisionGate,
+    CommandPathConfig,
     DualArmCommandPipeline,
     TargetQueue,
     WorkspaceLimits,
@@ -211,17 +211,16 @@ def test_a_tick_holding_an_arm_allocates_nothing_and_keeps_the_held_pose():
     assert not np.array_equal(result.probe.position, start_poses()[0].position)  # moving
 
 
-@pytest.mark.xfail(
-    reason="the collision gate still allocates per filter (GateResult, numpy views, ufunc "
-    "buffers): to be fixed in control/collision_gate.py",
-    strict=True,
-)
-def test_a_tick_with_the_collision_gate_allocates_nothing():
-    probe_axis = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, -0.2]])
-    fr3_T_panda = make_transform(quaternion.to_matrix([0.0, 0.0, 0.0, 1.0]), [1.0, 0.0, 0.0])
-    gate = CollisionGate(probe_axis, probe_axis, 0.03, 0.01, fr3_T_panda)
+FR3_T_PANDA = make_transform(quaternion.to_matrix([0.0, 0.0, 0.0, 1.0]), [1.0, 0.0, 0.0])
+"""The Panda base 1 m along the FR3's x, facing it (a half turn about z)."""
+
+
+def gated_pipeline(gap: float) -> tuple[DualArmCommandPipeline, CollisionGate]:
+    """The real gate, tool capsules and lag sweep included; both tools pointing straight
+    down, the needle ``gap`` (m) from the probe along the FR3's y."""
+    gate = CommandPathConfig().gate(FR3_T_PANDA)
     probe, _ = start_poses()
-    needle = Pose(np.array([0.5, 0.15, 0.3]), DOWN)  # Panda base: 0.25 m from the probe
+    needle = Pose(np.array([0.5, 0.1 - gap, 0.3]), DOWN)  # Panda base: FR3 (0.5, gap − 0.1)
     pipeline = DualArmCommandPipeline(
         TargetQueue(probe, 1e-3, 1 / 60),
         TargetQueue(needle, 1e-3, 1 / 60),
@@ -229,4 +228,62 @@ def test_a_tick_with_the_collision_gate_allocates_nothing():
         WorkspaceLimits(*BOX),
         gate,
     )
+    return pipeline, gate
+
+
+def exact_checks_in_one_tick(pipeline, gate, *measured) -> int:
+    """How many times the gate ran its exact capsule check in one tick (the test's
+    premise: which of the gate's paths the measured ticks took)."""
+    calls, exact = [], gate._exact_margins
+    gate._exact_margins = lambda: calls.append(1) or exact()
+    try:
+        pipeline.tick(*measured)
+    finally:
+        del gate._exact_margins
+    return len(calls)
+
+
+@pytest.mark.parametrize(
+    "gap, exact_checks",
+    [(0.25, 0), (0.06, 1)],
+    ids=["25 cm apart: the coarse check passes", "6 cm apart: the exact capsule check runs"],
+)
+def test_a_tick_with_the_collision_gate_allocates_nothing(gap, exact_checks):
+    """Without and with the arms' measured poses (the lag sweep), each tick also taking a
+    new command."""
+    pipeline, gate = gated_pipeline(gap)
+    probe, needle = pipeline.probe_queue.current, pipeline.needle_queue.current
+    lagging = (
+        Pose(probe.position + 0.001, probe.quat.copy()),
+        Pose(needle.position - 0.001, needle.quat.copy()),
+    )
+    submit, tick = pipeline.submit, pipeline.tick
+    probe_goal, needle_goal = probe.copy(), needle.copy()
+    probe_measured, needle_measured = lagging
+
+    def submit_and_tick():  # (bound methods and no ``*``: those would allocate, in the test)
+        submit(probe_goal, needle_goal)
+        tick(probe_measured, needle_measured)
+
+    assert exact_checks_in_one_tick(pipeline, gate) == exact_checks
+    assert exact_checks_in_one_tick(pipeline, gate, *lagging) == exact_checks
     assert allocations(pipeline.tick) == (0, 0)
+    assert allocations(submit_and_tick) == (0, 0)
+    assert not gate.blocked_count
+
+
+def test_a_tick_the_collision_gate_holds_allocates_nothing():
+    """The needle commanded into the probe every tick: the gate holds it each time."""
+    pipeline, gate = gated_pipeline(0.05)
+    probe, needle = pipeline.probe_queue.current.copy(), pipeline.needle_queue.current
+    into_probe = Pose(needle.position + np.array([0.0, 0.02, 0.0]), needle.quat.copy())  # 3 cm
+    submit, tick = pipeline.submit, pipeline.tick
+
+    def submit_and_tick():
+        submit(probe, into_probe)
+        tick()
+
+    assert allocations(submit_and_tick) == (0, 0)
+    # Every call held the needle: 200 warm-up calls, then 1000 traced and 1000 counted.
+    assert gate.needle_blocked_count == gate.blocked_count == 2200
+    assert gate.probe_blocked_count == 0

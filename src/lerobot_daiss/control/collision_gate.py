@@ -49,9 +49,14 @@ check above, except when both arms hold: the held pair is returned as it is, its
 with the current lag (``d_min``) then possibly below ``2r + c``. A coarse check in plain
 floats comes first (each arm's capsules inside one hull capsule on its tool axis): arms
 far apart pass it without the exact one. The exact check takes every capsule pair of every
-candidate pair in one `SegmentDistances` call (exact to rounding), in arrays allocated
-once: a tick makes no new arrays (numpy's transient ufunc buffers, ~2 kB, and its
-`GateResult` aside).
+candidate pair in one `SegmentDistances` call (exact to rounding).
+
+Allocation: `filter` allocates nothing in steady state (tests/control/test_tick_allocations.py).
+Its arrays, their views and its `GateResult` are made once; numpy runs only on contiguous
+arrays of one shape or with 0-d operands (a broadcast, strided or Python-float operand, a
+reduction, ``where=`` or a gufunc such as ``np.vecdot`` would allocate an iterator or
+buffers), broadcasting only in ``np.copyto``; and the plain-float code has no loops over
+tuples (each allocates its iterator).
 
 The gate filters one pair per control tick and keeps no goals. What happens to a held
 arm's goal is the command pipeline's decision (`DualArmCommandPipeline.tick`): it is kept,
@@ -61,12 +66,13 @@ and the arm resumes toward it once the path is clear.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
+from dataclasses import dataclass
 
 import numpy as np
 
 from lerobot_daiss.geometry.pose import Pose
 from lerobot_daiss.geometry.segments import (
+    ComponentDot,
     SegmentDistances,
     segment_distance_floats,
     segment_distances,
@@ -85,7 +91,21 @@ _HULL_LAG = 1.0 + 2.0 / math.sqrt(3.0)
 ``‖Δ⊥‖ = ‖Δ‖/2``), and the arm allowance adds ``‖Δ‖``."""
 
 
-class GateResult(NamedTuple):
+_ZERO, _HALF = np.array(0.0), np.array(0.5)
+"""0-d operands (a Python float one would be made an array on every call)."""
+
+_PROBE_HELD = np.array([1, 1, 0], dtype=np.int64)
+_NEEDLE_HELD = np.array([1, 0, 1], dtype=np.int64)
+_BOTH_HELD = np.array([1, 1, 1], dtype=np.int64)
+"""Increments of the held counts (any arm, the probe, the needle) per outcome."""
+
+
+@dataclass(slots=True)
+class GateResult:
+    """The pair `CollisionGate.filter` executes. The gate reuses this one object: it holds
+    until the next `filter` call; copy what you keep (the poses are the caller's, or the
+    held ones, by reference)."""
+
     probe: Pose
     """Probe tool-tip target to execute (FR3 base frame)."""
     needle: Pose
@@ -139,6 +159,7 @@ class CollisionGate:
         self._panda_pos = t[:3, 3].copy()
         self._panda = (*t[:3, :3].ravel().tolist(), *t[:3, 3].tolist())
         """``fr3_T_panda`` in plain floats: the rotation row by row, then the translation."""
+        self._panda_rows = self._panda[:9]
         self._probe = _ArmCapsules(
             check_segment(probe_segment, "probe_segment"),
             self.radius,
@@ -156,25 +177,53 @@ class CollisionGate:
         self.pair_clearance[1:, 1:] = self.tool_clearance
         self.pair_clearance.flags.writeable = False
         self._coarse_clearance = max(self.clearance, self.tool_clearance)
-        # The batch of every capsule pair of every (probe slot, needle slot) candidate pair:
-        # axes (probe slot, needle slot, probe capsule, needle capsule).
-        self._arm_pairs = np.zeros((np_, nn))
+        # The exact check's batch, every capsule pair of every candidate pair: axes (probe
+        # capsule, needle capsule, probe slot, needle slot); the views below are made once.
+        batch = (np_, nn, 2, 2)
+        arm_pairs = np.zeros((np_, nn))
+        arm_pairs[0, :] = arm_pairs[:, 0] = 1.0
+        self._arm_pairs = np.broadcast_to(arm_pairs[:, :, None, None], batch).copy()
         """1 for the pairs with an arm cylinder: they allow for both tools' whole lags."""
-        self._arm_pairs[0, :] = self._arm_pairs[:, 0] = 1.0
-        self._clearance4 = np.broadcast_to(self.pair_clearance, (2, 2, np_, nn)).copy()
-        self._distances = SegmentDistances((2, 2, np_, nn))
-        self._ends = [np.empty((2, 2, np_, nn, 3)) for _ in range(4)]
-        self._margins = np.empty((2, 2, np_, nn))
-        self._scratch = np.empty((2, 2, np_, nn))
-        self._flat = self._margins.reshape(2, 2, np_ * nn)
-        self._block = np.empty((2, 2))
+        self._clearance4 = np.broadcast_to(self.pair_clearance[:, :, None, None], batch).copy()
+        self._distances = SegmentDistances(batch)
+        arm_p, arm_n = self._probe, self._needle
+        self._end_points = (
+            *(end.transpose(2, 1, 0)[:, None, :, None] for end in arm_p.swept),
+            *(end.transpose(2, 1, 0)[None, :, None, :] for end in arm_n.swept),
+        )
+        """The swept capsules' end points ``(…, 3)`` broadcast to the batch: probe end 0, 1,
+        needle end 0, 1."""
+        self._probe_radii4 = arm_p.swept_radii.T[:, None, :, None]
+        self._needle_radii4 = arm_n.swept_radii.T[None, :, None, :]
+        self._lag_sum = np.zeros((2, 2))
+        """Probe slot's lag + needle slot's lag (m), per candidate pair."""
+        self._lag_sum4 = self._lag_sum[None, None]
+        self._margins = np.empty(batch)
+        self._scratch = np.empty(batch)
+        rows = self._margins.reshape(np_ * nn, 2, 2)
+        self._folds = _halving_folds(rows)
+        self._block = rows[0]
+        """``block[probe slot, needle slot]`` once `_folds` have folded the rows onto it."""
+        self._result = GateResult(None, None, math.inf, False, False)
         self._held: tuple[Pose, Pose] | None = None
-        self.blocked_count = 0
+        self._counts = np.zeros(3, dtype=np.int64)
+        """`blocked_count`, `probe_blocked_count`, `needle_blocked_count` (in an array: a
+        Python int above 256 is a new object at every increment)."""
+
+    @property
+    def blocked_count(self) -> int:
         """Filtered pairs (control ticks, in the pipeline) in which at least one arm was held."""
-        self.probe_blocked_count = 0
+        return int(self._counts[0])
+
+    @property
+    def probe_blocked_count(self) -> int:
         """Filtered pairs in which the probe was held."""
-        self.needle_blocked_count = 0
+        return int(self._counts[1])
+
+    @property
+    def needle_blocked_count(self) -> int:
         """Filtered pairs in which the needle was held."""
+        return int(self._counts[2])
 
     @property
     def probe_radii(self) -> np.ndarray:
@@ -263,7 +312,7 @@ class CollisionGate:
         held_probe, held_needle = self.held
         if not self.enabled:
             self._held = (probe, needle)
-            return GateResult(probe, needle, math.inf, False, False)
+            return self._executed(probe, needle, math.inf, False, False)
         arm_p, arm_n = self._probe, self._needle
         self._place(_NEW, probe, needle)
         if probe_measured is None:
@@ -280,24 +329,24 @@ class CollisionGate:
             arm_p.keep_new()
             arm_n.keep_new()
             self._held = (probe, needle)
-            return GateResult(probe, needle, coarse + self.threshold, False, False)
+            return self._executed(probe, needle, coarse + self.threshold, False, False)
 
+        # The first safe pair of (new, new), (new, held), (held, new); a margin ≥ 0 is False
+        # for NaN (a NaN pose): then both hold.
         block = self._exact_margins()
-        for probe_slot, needle_slot in ((_NEW, _NEW), (_NEW, _HELD), (_HELD, _NEW)):
-            margin = block.item(probe_slot, needle_slot)
-            if margin >= 0.0:  # False for NaN (a NaN pose): then both hold
-                break
+        counts = self._counts
+        if (margin := block.item(_NEW, _NEW)) >= 0.0:
+            probe_ok = needle_ok = True
+        elif (margin := block.item(_NEW, _HELD)) >= 0.0:
+            probe_ok, needle_ok = True, False
+            np.add(counts, _NEEDLE_HELD, out=counts)
+        elif (margin := block.item(_HELD, _NEW)) >= 0.0:
+            probe_ok, needle_ok = False, True
+            np.add(counts, _PROBE_HELD, out=counts)
         else:
-            self.blocked_count += 1
-            self.probe_blocked_count += 1
-            self.needle_blocked_count += 1
+            np.add(counts, _BOTH_HELD, out=counts)
             margin = block.item(_HELD, _HELD)
-            return GateResult(held_probe, held_needle, margin + self.threshold, True, True)
-        probe_ok, needle_ok = probe_slot == _NEW, needle_slot == _NEW
-        if not (probe_ok and needle_ok):
-            self.blocked_count += 1
-            self.probe_blocked_count += not probe_ok
-            self.needle_blocked_count += not needle_ok
+            return self._executed(held_probe, held_needle, margin + self.threshold, True, True)
         if probe_ok:
             arm_p.keep_new()
         if needle_ok:
@@ -305,23 +354,38 @@ class CollisionGate:
         executed_probe = probe if probe_ok else held_probe
         executed_needle = needle if needle_ok else held_needle
         self._held = (executed_probe, executed_needle)
-        return GateResult(
+        return self._executed(
             executed_probe, executed_needle, margin + self.threshold, not probe_ok, not needle_ok
         )
 
+    def _executed(
+        self, probe: Pose, needle: Pose, d_min: float, probe_blocked: bool, needle_blocked: bool
+    ) -> GateResult:
+        """The reused result, filled in."""
+        result = self._result
+        result.probe, result.needle, result.d_min = probe, needle, d_min
+        result.probe_blocked, result.needle_blocked = probe_blocked, needle_blocked
+        return result
+
     def _place(self, slot: int, probe: Pose, needle: Pose) -> None:
         """Put candidate ``slot`` of both arms at these targets (each arm's base frame)."""
-        w, x, y, z = _unit(probe.quat)
-        self._probe.set(slot, (w, x, y, z), _rotation((w, x, y, z)), _floats3(probe.position))
-        w, x, y, z = _unit(needle.quat)
-        r = _rotation((w, x, y, z))
-        p = self._panda
-        rot = tuple(
-            p[3 * i] * r[j] + p[3 * i + 1] * r[3 + j] + p[3 * i + 2] * r[6 + j]
-            for i in range(3)
-            for j in range(3)
+        quat = _unit(probe.quat)
+        self._probe.set(slot, quat, _rotation(quat), _floats3(probe.position))
+        quat = _unit(needle.quat)
+        r0, r1, r2, r3, r4, r5, r6, r7, r8 = _rotation(quat)
+        p0, p1, p2, p3, p4, p5, p6, p7, p8 = self._panda_rows
+        rot = (  # fr3_R_panda @ panda_R_tip, row by row
+            p0 * r0 + p1 * r3 + p2 * r6,
+            p0 * r1 + p1 * r4 + p2 * r7,
+            p0 * r2 + p1 * r5 + p2 * r8,
+            p3 * r0 + p4 * r3 + p5 * r6,
+            p3 * r1 + p4 * r4 + p5 * r7,
+            p3 * r2 + p4 * r5 + p5 * r8,
+            p6 * r0 + p7 * r3 + p8 * r6,
+            p6 * r1 + p7 * r4 + p8 * r7,
+            p6 * r2 + p7 * r5 + p8 * r8,
         )
-        self._needle.set(slot, (w, x, y, z), rot, self._in_fr3(needle.position))
+        self._needle.set(slot, quat, rot, self._in_fr3(needle.position))
 
     def _in_fr3(self, position) -> tuple[float, float, float]:
         """A position in the Panda base, in the FR3 base (plain floats)."""
@@ -339,27 +403,48 @@ class CollisionGate:
         arm_p, arm_n = self._probe, self._needle
         arm_p.sweep()
         arm_n.sweep()
-        a, b = arm_p.swept, arm_n.swept
-        p0, p1, q0, q1 = self._ends
-        np.copyto(p0, a[:, None, :, None, 0])  # contiguous copies: no ufunc buffering
-        np.copyto(p1, a[:, None, :, None, 1])
-        np.copyto(q0, b[None, :, None, :, 0])
-        np.copyto(q1, b[None, :, None, :, 1])
         margins, scratch = self._margins, self._scratch
+        p0, p1, q0, q1 = self._end_points
         np.subtract(self._distances(p0, p1, q0, q1), self._clearance4, out=margins)
-        np.copyto(scratch, arm_p.swept_radii[:, None, :, None])
+        np.copyto(scratch, self._probe_radii4)
         margins -= scratch
-        np.copyto(scratch, arm_n.swept_radii[None, :, None, :])
+        np.copyto(scratch, self._needle_radii4)
         margins -= scratch
-        np.copyto(scratch, self._arm_pairs)
-        scratch *= arm_p.lag_sum_probe(arm_n)
+        lag_sum, probe_lag, needle_lag = self._lag_sum, arm_p.lag, arm_n.lag
+        lag_sum[_NEW, _NEW] = probe_lag[_NEW] + needle_lag[_NEW]
+        lag_sum[_NEW, _HELD] = probe_lag[_NEW] + needle_lag[_HELD]
+        lag_sum[_HELD, _NEW] = probe_lag[_HELD] + needle_lag[_NEW]
+        lag_sum[_HELD, _HELD] = probe_lag[_HELD] + needle_lag[_HELD]
+        np.copyto(scratch, self._lag_sum4)
+        scratch *= self._arm_pairs
         margins -= scratch
-        return np.min(self._flat, axis=2, out=self._block)
+        folds, i = self._folds, 0
+        while i < len(folds):  # (not a for loop: its iterator would be allocated)
+            lo, hi = folds[i]
+            np.minimum(lo, hi, out=lo)
+            i += 1
+        return self._block
+
+
+def _halving_folds(rows: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
+    """View pairs ``(lo, hi)`` of ``rows`` ``(m, …)``: after ``np.minimum(lo, hi, out=lo)``
+    for each in order, ``rows[0]`` holds the minimum over the first axis (each fold takes
+    the last ⌊m/2⌋ rows onto the first; a reduction would allocate its iterator)."""
+    folds, m = [], len(rows)
+    while m > 1:
+        half = m // 2
+        folds.append((rows[:half], rows[m - half : m]))
+        m -= half
+    return folds
 
 
 class _ArmCapsules:
     """One arm's capsules (arm cylinder first) at its two candidate targets (new, held),
-    in the common frame, with the lag from the measured pose."""
+    in the common frame, with the lag from the measured pose.
+
+    The placed and swept capsules are kept components first, ``(3, 2, n)`` = (x, y, z;
+    slot; capsule), so that `sweep` runs numpy only on contiguous arrays of one shape: it
+    allocates nothing (module docstring)."""
 
     def __init__(self, segment: np.ndarray, radius: float, tool: np.ndarray):
         local = np.concatenate((segment[None], tool[:, :6].reshape(-1, 2, 3)))
@@ -385,25 +470,45 @@ class _ArmCapsules:
         self.tip = [(0.0, 0.0, 0.0)] * 2
         self.zaxis = [(0.0, 0.0, 1.0)] * 2
         self.rot = np.empty((2, 3, 3))
+        """Each slot's rotation, tool-tip frame to the common frame."""
         self.pos = np.empty((2, 3))
+        """Each slot's tool tip (m, common frame)."""
+        self._rot_slots, self._pos_slots = list(self.rot), list(self.pos)
         self.lag = [0.0, 0.0]
         """``‖p_target − p_measured‖`` (m) of each slot (0 without a measured pose)."""
         self.chord = [0.0, 0.0]
         """``2 sin(θ/2)`` of each slot's angle to the measured orientation."""
         self._measured = (0.0, 0.0, 0.0)
-        self._lag_vec = np.zeros((2, 3))
-        self._lag_sum = np.zeros((2, 2))
-        self.ends = np.empty((2, n, 2, 3))
-        self.axis = np.empty((2, n, 3))
-        self.swept = np.empty((2, n, 2, 3))
-        """End points of the capsules swept over the lag (common frame)."""
-        self.swept_radii = np.empty((2, n))
+        # Placing: product[j, r, k, s, i] = rot[s, k, j] point_r[i, j], for the points
+        # r = each capsule's end 0, end 1 and axis (tool-tip frame), summed over j.
+        points = np.stack((self._a0, self._a1, self._axis)).transpose(2, 0, 1)  # (j, r, i)
+        self._points = np.broadcast_to(points[:, :, None, None, :], (3, 3, 3, 2, n)).copy()
+        self._rot_spread = self.rot.transpose(2, 1, 0)[:, None, :, :, None]
+        self._product = np.empty((3, 3, 3, 2, n))
+        self._product_j = list(self._product)
+        self._placed = np.empty((3, 3, 2, n))
+        """``(r, k, s, i)``: end 0, end 1 (common frame) and axis of each slot's capsules."""
+        self._end0, self._end1, self.axis = self._placed
+        self._pos_spread = self.pos.T[:, :, None]
+        self._tips = np.empty((3, 2, n))
+        """Each slot's tool tip, per capsule."""
+        self._measured_array = np.empty(3)
+        self._measured_spread = self._measured_array[:, None, None]
+        self._dot = ComponentDot((2, n))
+        self._lag_vec = np.empty((3, 2, n))
         self._along = np.empty((2, n))
-        self._along3 = np.empty((2, n, 3))
-        self._shift = np.empty((2, n, 3))
+        self._along3 = np.empty((3, 2, n))
+        self._shift = np.empty((3, 2, n))
         self._across = np.empty((2, n))
         self._extend = np.empty((2, n))
-        self._chord_arr = np.empty((2, 1))
+        self.swept = np.empty((2, 3, 2, n))
+        """``(end, k, s, i)``: end points of the capsules swept over the lag (common frame)."""
+        self._swept0, self._swept1 = self.swept
+        self.swept_radii = np.empty((2, n))
+        self._radii2 = np.broadcast_to(self.radii, (2, n)).copy()
+        self._reach2 = np.broadcast_to(self._reach, (2, n)).copy()
+        self._chord2 = np.empty((2, n))
+        self._chord_rows = list(self._chord2)
 
     def placed(self, rot: np.ndarray, pos: np.ndarray) -> np.ndarray:
         """Capsule end points ``(n, 2, 3)`` for a tool-tip pose (allocates; not the tick's
@@ -416,7 +521,7 @@ class _ArmCapsules:
         self.quat[slot] = quat
         self.tip[slot] = tip
         self.zaxis[slot] = (rot[2], rot[5], rot[8])
-        r, p = self.rot[slot], self.pos[slot]
+        r, p = self._rot_slots[slot], self._pos_slots[slot]
         r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2] = rot
         p[0], p[1], p[2] = tip
 
@@ -427,8 +532,8 @@ class _ArmCapsules:
             self.tip[_NEW],
             self.zaxis[_NEW],
         )
-        self.rot[_HELD] = self.rot[_NEW]
-        self.pos[_HELD] = self.pos[_NEW]
+        np.copyto(self._rot_slots[_HELD], self._rot_slots[_NEW])
+        np.copyto(self._pos_slots[_HELD], self._pos_slots[_NEW])
 
     def no_lag(self) -> None:
         self.lag[0] = self.lag[1] = self.chord[0] = self.chord[1] = 0.0
@@ -439,9 +544,10 @@ class _ArmCapsules:
         the arm's base frame like the slots': only the angle between them matters)."""
         w, x, y, z = _unit(quat)
         self._measured = tip
-        for slot in (_NEW, _HELD):
-            self.lag[slot] = math.dist(self.tip[slot], tip)
-            self.chord[slot] = _chord(self.quat[slot], w, x, y, z)
+        self.lag[_NEW] = math.dist(self.tip[_NEW], tip)
+        self.chord[_NEW] = _chord(self.quat[_NEW], w, x, y, z)
+        self.lag[_HELD] = math.dist(self.tip[_HELD], tip)
+        self.chord[_HELD] = _chord(self.quat[_HELD], w, x, y, z)
 
     def hull_distance(self, other: _ArmCapsules) -> float:
         """Lower bound of the new pair's margin plus the larger clearance (m): the two
@@ -465,49 +571,57 @@ class _ArmCapsules:
             - other.chord[_NEW] * other._hull_reach
         )
 
-    def lag_sum_probe(self, needle: _ArmCapsules) -> np.ndarray:
-        """``(2, 2, 1, 1)``: probe slot's lag + needle slot's lag, per candidate pair."""
-        s = self._lag_sum
-        for i in (_NEW, _HELD):
-            for j in (_NEW, _HELD):
-                s[i, j] = self.lag[i] + needle.lag[j]
-        return s[:, :, None, None]
-
     def sweep(self) -> None:
         """Both slots' capsules at their targets, swept over the lag from the measured
         pose (module docstring)."""
-        rot_t = self.rot.transpose(0, 2, 1)
-        ends = self.ends
-        np.matmul(self._a0, rot_t, out=ends[:, :, 0])
-        np.matmul(self._a1, rot_t, out=ends[:, :, 1])
-        np.add(ends, self.pos[:, None, None, :], out=ends)
-        np.matmul(self._axis, rot_t, out=self.axis)
-        swept = self.swept
+        product = self._product
+        np.copyto(product, self._rot_spread)
+        product *= self._points
+        j0, j1, j2 = self._product_j
+        placed, tips = self._placed, self._tips
+        np.add(j0, j1, out=placed)
+        placed += j2  # the points rotated
+        np.copyto(tips, self._pos_spread)
+        end0, end1, axis = self._end0, self._end1, self.axis
+        end0 += tips
+        end1 += tips
+        swept0, swept1 = self._swept0, self._swept1
         if self._measured is None:
-            swept[...] = ends
-            self.swept_radii[...] = self.radii
+            np.copyto(swept0, end0)
+            np.copyto(swept1, end1)
+            np.copyto(self.swept_radii, self._radii2)
             return
+        m = self._measured_array
+        m[0], m[1], m[2] = self._measured
         lag, along, along3, shift = self._lag_vec, self._along, self._along3, self._shift
-        np.subtract(self.pos, self._measured, out=lag)  # Δ per slot
-        np.vecdot(self.axis, lag[:, None, :], out=along)  # k per capsule
-        np.copyto(along3, along[..., None])
-        np.multiply(self.axis, along3, out=shift)
-        np.subtract(lag[:, None, :], shift, out=shift)  # Δ⊥
-        np.vecdot(shift, shift, out=self._across)
-        np.sqrt(self._across, out=self._across)  # ‖Δ⊥‖
-        shift *= 0.5
-        np.subtract(ends, shift[:, :, None, :], out=swept)
-        for end, extend in ((0, np.maximum), (1, np.minimum)):
-            extend(along, 0.0, out=self._extend)
-            np.copyto(along3, self._extend[..., None])
-            along3 *= self.axis
-            np.subtract(swept[:, :, end], along3, out=swept[:, :, end])
-        c = self._chord_arr
-        c[0, 0], c[1, 0] = self.chord
-        np.multiply(self._across, 0.5, out=self.swept_radii)
-        self.swept_radii += self.radii
-        np.multiply(c, self._reach, out=self._extend)
-        self.swept_radii += self._extend
+        np.copyto(lag, self._measured_spread)
+        np.subtract(tips, lag, out=lag)  # Δ per slot
+        self._dot(axis, lag, along)  # k per capsule
+        np.copyto(along3, along)
+        np.multiply(axis, along3, out=shift)
+        np.subtract(lag, shift, out=shift)  # Δ⊥
+        across, extend = self._across, self._extend
+        self._dot(shift, shift, across)
+        np.sqrt(across, out=across)  # ‖Δ⊥‖
+        np.multiply(shift, _HALF, out=shift)
+        np.subtract(end0, shift, out=swept0)
+        np.subtract(end1, shift, out=swept1)
+        np.maximum(along, _ZERO, out=extend)  # end 0 back by max(k, 0) u
+        np.copyto(along3, extend)
+        along3 *= axis
+        swept0 -= along3
+        np.minimum(along, _ZERO, out=extend)  # end 1 on by −min(k, 0) u
+        np.copyto(along3, extend)
+        along3 *= axis
+        swept1 -= along3
+        radii = self.swept_radii
+        chord0, chord1 = self._chord_rows
+        np.multiply(across, _HALF, out=radii)
+        radii += self._radii2
+        chord0.fill(self.chord[_NEW])
+        chord1.fill(self.chord[_HELD])
+        np.multiply(self._chord2, self._reach2, out=extend)
+        radii += extend
 
 
 def _chord(q, w: float, x: float, y: float, z: float) -> float:
@@ -519,7 +633,8 @@ def _chord(q, w: float, x: float, y: float, z: float) -> float:
     sign = 1.0 if qw * w + qx * x + qy * y + qz * z >= 0.0 else -1.0
     dw, dx, dy, dz = qw - sign * w, qx - sign * x, qy - sign * y, qz - sign * z
     e2 = dw * dw + dx * dx + dy * dy + dz * dz
-    return 2.0 * math.sqrt(e2) * math.sqrt(max(0.0, 1.0 - 0.25 * e2))
+    rest = 1.0 - 0.25 * e2
+    return 2.0 * math.sqrt(e2) * math.sqrt(rest if rest > 0.0 else 0.0)
 
 
 def _rotation(quat) -> tuple[float, ...]:
@@ -543,7 +658,8 @@ def _unit(quat) -> tuple[float, float, float, float]:
     if type(quat) is np.ndarray and quat.shape == (4,):
         w, x, y, z = quat.item(0), quat.item(1), quat.item(2), quat.item(3)
     else:
-        w, x, y, z = (float(v) for v in quat)
+        w, x, y, z = quat
+        w, x, y, z = float(w), float(x), float(y), float(z)
     norm = math.sqrt(w * w + x * x + y * y + z * z)
     if not norm > 0.0:
         return math.nan, math.nan, math.nan, math.nan
@@ -553,8 +669,8 @@ def _unit(quat) -> tuple[float, float, float, float]:
 def _floats3(position) -> tuple[float, float, float]:
     if type(position) is np.ndarray and position.shape == (3,):
         return position.item(0), position.item(1), position.item(2)
-    x, y, z = (float(v) for v in position)
-    return x, y, z
+    x, y, z = position
+    return float(x), float(y), float(z)
 
 
 def check_length(value, name: str) -> float:
