@@ -465,12 +465,15 @@ class _ArmCapsules:
             (np.hypot(local[:, :, 0], local[:, :, 1]).max(axis=1) + self.radii).max()
         )
         self._hull_reach = max(abs(self._hull_z[0]), abs(self._hull_z[1])) + self._hull_radius
-        # Per candidate slot: the pose in plain floats and in arrays, and its lag.
+        # Per candidate slot: the pose in plain floats (the coarse check's), copied into
+        # arrays only when the exact check runs (`sweep`), and its lag.
         self.quat = [(1.0, 0.0, 0.0, 0.0)] * 2
         self.tip = [(0.0, 0.0, 0.0)] * 2
         self.zaxis = [(0.0, 0.0, 1.0)] * 2
+        self.rotation = [(1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)] * 2
+        """Each slot's rotation, tool-tip frame to the common frame (9 floats, row by row)."""
         self.rot = np.empty((2, 3, 3))
-        """Each slot's rotation, tool-tip frame to the common frame."""
+        """`rotation` in an array (written by `sweep`)."""
         self.pos = np.empty((2, 3))
         """Each slot's tool tip (m, common frame)."""
         self._rot_slots, self._pos_slots = list(self.rot), list(self.pos)
@@ -521,19 +524,16 @@ class _ArmCapsules:
         self.quat[slot] = quat
         self.tip[slot] = tip
         self.zaxis[slot] = (rot[2], rot[5], rot[8])
-        r, p = self._rot_slots[slot], self._pos_slots[slot]
-        r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2] = rot
-        p[0], p[1], p[2] = tip
+        self.rotation[slot] = rot
 
     def keep_new(self) -> None:
         """The new candidate was executed: it is the held one from now on."""
-        self.quat[_HELD], self.tip[_HELD], self.zaxis[_HELD] = (
+        self.quat[_HELD], self.tip[_HELD], self.zaxis[_HELD], self.rotation[_HELD] = (
             self.quat[_NEW],
             self.tip[_NEW],
             self.zaxis[_NEW],
+            self.rotation[_NEW],
         )
-        np.copyto(self._rot_slots[_HELD], self._rot_slots[_NEW])
-        np.copyto(self._pos_slots[_HELD], self._pos_slots[_NEW])
 
     def no_lag(self) -> None:
         self.lag[0] = self.lag[1] = self.chord[0] = self.chord[1] = 0.0
@@ -574,6 +574,12 @@ class _ArmCapsules:
     def sweep(self) -> None:
         """Both slots' capsules at their targets, swept over the lag from the measured
         pose (module docstring)."""
+        _write_slot(
+            self._rot_slots[_NEW], self._pos_slots[_NEW], self.rotation[_NEW], self.tip[_NEW]
+        )
+        _write_slot(
+            self._rot_slots[_HELD], self._pos_slots[_HELD], self.rotation[_HELD], self.tip[_HELD]
+        )
         product = self._product
         np.copyto(product, self._rot_spread)
         product *= self._points
@@ -622,6 +628,12 @@ class _ArmCapsules:
         chord1.fill(self.chord[_HELD])
         np.multiply(self._chord2, self._reach2, out=extend)
         radii += extend
+
+
+def _write_slot(r: np.ndarray, p: np.ndarray, rot: tuple, tip: tuple) -> None:
+    """A slot's rotation (9 floats, row by row) and tip into its arrays ``(3, 3)``, ``(3,)``."""
+    r[0, 0], r[0, 1], r[0, 2], r[1, 0], r[1, 1], r[1, 2], r[2, 0], r[2, 1], r[2, 2] = rot
+    p[0], p[1], p[2] = tip
 
 
 def _chord(q, w: float, x: float, y: float, z: float) -> float:

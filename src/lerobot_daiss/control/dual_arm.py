@@ -19,9 +19,10 @@ counts the held ticks (``blocked_count``, ``probe_blocked_count``,
 other (sent through each other) both wait, flagged every tick, until a new command moves
 one of them.
 
-Allocation: in steady state `submit` and `tick` allocate nothing of their own (the
-collision gate's share aside): commands are validated into plain floats, the queues keep
-plain floats, and the poses and results they return are buffers the pipeline reuses.
+Allocation: in steady state `submit` and `tick` allocate nothing, the collision gate's
+`filter` included (tests/control/test_tick_allocations.py): commands are validated into
+plain floats, the queues keep plain floats, and the poses and results they return are
+buffers the pipeline and the gate reuse.
 `TickResult` (and its poses) stay as they are until the next tick and `SubmitResult`
 until the next submit: copy what you keep (`TickResult.copy`, `Pose.copy`).
 """
