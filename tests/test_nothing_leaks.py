@@ -10,7 +10,9 @@ The servers (found with ``grep -rn "bind\\|socket\\|0.0.0.0\\|serve\\|listen" sr
   ``viz.screenshot`` (its gRPC server).
 - The fake NDI tracker (`lerobot_daiss.testing.fake_ndi`): a pseudo-terminal, no network.
 - franky-sim, the arm tests' FCI peer (tests/robots/franka/conftest.py): TCP 1337 and 1338 on
-  the loopback address it is given; its UDP socket is another matter (see below).
+  the loopback address it is given, and, while a client is connected, its UDP link on the
+  same address (franky-sim binds that one to 0.0.0.0; the project starts it through
+  `lerobot_daiss.evaluation.faults.franky_sim_loopback`, which rebinds it).
 - The bare TCP listeners of the Panda driver tests bind named loopback constants
   (127.0.0.4, 127.0.0.10): read, not run here.
 
@@ -347,15 +349,6 @@ def test_franky_sim_listens_on_the_loopback_address_it_is_given(arm_peers, tmp_p
     assert addresses(sockets) == {host}, sockets
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AssertionError,
-    reason="franky-sim 1.0.4 binds its UDP state/command socket to 0.0.0.0 "
-    "(franka_server.py, _setup_udp_connection), so while a client is connected the simulated "
-    "arm accepts UDP commands from any host that reaches this one. Fix in the peer "
-    "(tests/robots/franka/conftest.py: start the server through a wrapper that binds that "
-    "socket to the server's hostname), then remove this mark.",
-)
 def test_franky_sim_receives_only_on_loopback_while_a_client_is_connected(arm_peers, tmp_path):
     from lerobot_daiss.robots.franka.franky_driver import FrankyArmDriver
 

@@ -51,7 +51,8 @@ def port_listening(host: str) -> bool:
 
 
 class FrankySimServer:
-    """One ``python -m franky_sim.run_server -s mujoco --hostname <host>`` child process."""
+    """One franky-sim server (``run_server -s mujoco --hostname <host>``) as a child
+    process, started through `franky_sim_loopback` so that it receives on ``host`` only."""
 
     def __init__(self, host: str, log_path: Path):
         self.host = host
@@ -64,7 +65,8 @@ class FrankySimServer:
             raise RuntimeError(f"something already listens on {self.host}:{FCI_PORT}")
         with self.log_path.open("wb") as log:
             self.process = subprocess.Popen(
-                [sys.executable, "-m", "franky_sim.run_server", "-s", "mujoco"]
+                [sys.executable, "-m", "lerobot_daiss.evaluation.faults.franky_sim_loopback"]
+                + ["-s", "mujoco"]
                 + ["--hostname", self.host],
                 stdout=log,
                 stderr=subprocess.STDOUT,
