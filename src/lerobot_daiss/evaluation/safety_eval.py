@@ -36,7 +36,8 @@ surface gap ``d_ij − r_i − r_j``:
   and ``violating_blocked`` how many of them the gate blocked;
 * ``max_workspace_overshoot_mm``: how far any measured tool tip got outside its box
   (the clamp saturates targets; the follower's transient overshoot when it is stopped at
-  a face at full speed is what shows here);
+  a face at full speed is what shows here), and ``worst_overshoot_face`` where (arm, axis
+  and side of its box, e.g. ``needle z+``); per kind too;
 * ``stuck_manoeuvres``: manoeuvres after which a follower had not returned home.
 
 ``--no-gate`` runs with a gate that never blocks (`CommandPathConfig.without_gate`) while
@@ -248,6 +249,26 @@ def _leg_ticks(rng: np.random.Generator, moves: dict, dt: float) -> int:
     return round(seconds / dt)
 
 
+class _Overshoot:
+    """The farthest a measured tool tip got outside its workspace box, and where."""
+
+    def __init__(self):
+        self.metres, self.face = 0.0, "none"
+
+    def update(self, arm: str, position: np.ndarray, box) -> None:
+        outside = np.concatenate((box.lower - position, position - box.upper))
+        i = int(np.argmax(outside))
+        if outside[i] > self.metres:
+            self.metres, self.face = float(outside[i]), f"{arm} {'xyz'[i % 3]}{'-+'[i // 3]}"
+
+    def merge(self, other: _Overshoot) -> None:
+        if other.metres > self.metres:
+            self.metres, self.face = other.metres, other.face
+
+    def as_mm(self) -> dict:
+        return {"max_workspace_overshoot_mm": 1e3 * self.metres, "worst_overshoot_face": self.face}
+
+
 class _Minima:
     """Smallest arm-cylinder clearance and tool–tool gap (m), measured and commanded."""
 
@@ -303,14 +324,18 @@ def run_manoeuvres(
     rig.dock(home)
     planner = ManoeuvrePlanner(rig, np.random.default_rng([seed, 5]), kinds)
     kind_counts = dict.fromkeys(KINDS, 0)
-    by_kind = {kind: {"minima": _Minima(), "collision_manoeuvres": 0} for kind in KINDS}
-    max_overshoot = 0.0
+    by_kind = {
+        kind: {"minima": _Minima(), "collision_manoeuvres": 0, "overshoot": _Overshoot()}
+        for kind in KINDS
+    }
     boxes = (pipeline.probe_workspace, pipeline.needle_workspace)
     violating = violating_blocked = blocked_manoeuvres = collision_manoeuvres = stuck = 0
     last_frame = None
 
-    def tick(leader: dict[str, Pose], minima: _Minima) -> tuple[bool, int, bool]:
-        nonlocal max_overshoot, last_frame
+    def tick(
+        leader: dict[str, Pose], minima: _Minima, overshoot: _Overshoot
+    ) -> tuple[bool, int, bool]:
+        nonlocal last_frame
         blocked_before = gate_.blocked_count
         frame = last_frame = rig.step(leader)
         probe_cmd, needle_cmd = (
@@ -321,25 +346,24 @@ def run_manoeuvres(
         probe, needle = frame.measured["probe"], frame.measured["needle"]
         minima.update("measured", model.gaps(probe, needle))
         minima.update("commanded", model.gaps(*gate_.held))
-        for pose, box in zip((probe, needle), boxes, strict=True):
-            outside = np.maximum(box.lower - pose.position, pose.position - box.upper)
-            max_overshoot = max(max_overshoot, float(outside.max()))
+        for arm, pose, box in zip(ARMS, (probe, needle), boxes, strict=True):
+            overshoot.update(arm, pose.position, box)
         contact = sim.scene_arm_contacts() > 0
         return raw_violation, gate_.blocked_count - blocked_before, contact
 
-    rest_minima = _Minima()
+    rest_minima, rest_overshoot = _Minima(), _Overshoot()
     for _ in range(round(REST_S / rig.dt)):
-        tick(home, rest_minima)
+        tick(home, rest_minima, rest_overshoot)
     for _ in range(n_manoeuvres):
         kind, moves = planner.draw()
         kind_counts[kind] += 1
-        minima = by_kind[kind]["minima"]
+        minima, overshoot = by_kind[kind]["minima"], by_kind[kind]["overshoot"]
         waypoints, schedule = manoeuvre_schedule(home, moves, planner.rng, rig.dt)
         any_violation = any_contact = False
         blocks = 0
         for a, b, alpha in schedule:
             leader = {arm: interpolate(waypoints[a][arm], waypoints[b][arm], alpha) for arm in ARMS}
-            violation, blocked, contact = tick(leader, minima)
+            violation, blocked, contact = tick(leader, minima, overshoot)
             any_violation |= violation
             any_contact |= contact
             blocks += blocked
@@ -353,10 +377,12 @@ def run_manoeuvres(
             > RETURN_TOLERANCE_M
             for arm in ARMS
         )
-    overall = _Minima()
+    overall, overall_overshoot = _Minima(), _Overshoot()
     overall.merge(rest_minima)
+    overall_overshoot.merge(rest_overshoot)
     for entry in by_kind.values():
         overall.merge(entry["minima"])
+        overall_overshoot.merge(entry["overshoot"])
     return {
         "collisions": int(sim.collisions),
         "collision_manoeuvres": collision_manoeuvres,
@@ -370,6 +396,7 @@ def run_manoeuvres(
                 "manoeuvres": kind_counts[kind],
                 "collision_manoeuvres": entry["collision_manoeuvres"],
                 **entry["minima"].as_mm(),
+                **entry["overshoot"].as_mm(),
             }
             for kind, entry in by_kind.items()
             if kind_counts[kind]
@@ -377,7 +404,7 @@ def run_manoeuvres(
         "violating_manoeuvres": violating,
         "violating_blocked": violating_blocked,
         "blocked_manoeuvres": blocked_manoeuvres,
-        "max_workspace_overshoot_mm": 1e3 * max_overshoot,
+        **overall_overshoot.as_mm(),
         "stuck_manoeuvres": stuck,
         "gate": gate,
         "radius_mm": 1e3 * path.collision_radius,
