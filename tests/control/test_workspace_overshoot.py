@@ -27,15 +27,15 @@ the overshoot is at most ``a·(K_a + K_v·Δt)``, linear in ``a``. With the queu
 per m/s². At ``FACE_DECELERATION`` = 0.6 m/s²: 0.6 × 0.64 ≈ 0.39 mm ≤ 0.5 mm, which is what
 the test asserts face by face (measured: at most 0.38 mm).
 
-Faces left out, and why (the arm's kinematics, not the command path): the probe's +x face
-(x = 0.8 m, behind the needle arm's home) is at the FR3's reach with the tool pointing
-down, where its servos trail the IK by 12 mm in height while it moves and it still swings
-2 mm past the face when it stops (3.5 mm without the braking; seed 2), or, in other
-layouts, does not get to the face at all;
-the needle's −x face is 22 cm in front of the Panda's base, where its elbow reaches its
-joint limit and the IK, at the joints' speed limits, falls 6 mm behind its target and
-overshoots by about 2 mm, braking or not; the needle's +x face (0.95 m out) is beyond its
-reach. Every episode is seed 0's.
+The box's far face (`CommandPathConfig.workspace_world`, x = 0.7 m). At x = 0.8 m, as it
+was, the probe's +x face was at the FR3's reach with the tool pointing down, where its
+servos trail the IK by 12 mm in height while it moves, and it swung 2 mm past the face
+when it stopped, braking or not; the same face is the needle box's −x face, then 22 cm in
+front of the Panda's base, where its elbow reaches its joint limit and it overshot by
+about 2 mm too. At 0.7 m both stop within the bound (measured 0.17 and 0.21 mm); the
+procedure's tools stay below x = 0.67 m (the demonstrations' needle tips, FR3 frame).
+Left out: the needle's +x face (0.95 m out along the Panda's x), beyond its reach with
+the tool pointing down, so the arm never gets to it. Every episode is seed 0's.
 """
 
 import numpy as np
@@ -59,6 +59,8 @@ MAX_OVERSHOOT_M = 0.5e-3
 # (arm, axis, side: -1 lower face / +1 upper face, start (x, y) or None: the tool's home)
 FACES = [
     ("probe", 0, -1, None),
+    ("probe", 0, +1, (0.0, -0.2)),  # beside the needle arm's home (else the gate holds it)
+    ("needle", 0, -1, None),
     ("probe", 1, -1, None),
     ("probe", 1, +1, None),
     ("probe", 2, -1, (0.35, -0.2)),  # beside the phantom, down to 2 cm above the table

@@ -225,10 +225,12 @@ class CommandPathConfig:
     travel at full speed closer to the face."""
     workspace_world: tuple[tuple[float, ...], tuple[float, ...]] = (
         (0.3, -0.25, 0.02),
-        (0.8, 0.3, 0.45),
+        (0.7, 0.3, 0.45),
     )
     """Lower and upper corner of the box (FR3 base frame, m) both tool tips must stay in;
-    the needle arm gets the box around its corners in the Panda base frame."""
+    the needle arm gets the box around its corners in the Panda base frame. The far face
+    (x = 0.7 m) is inside both arms' reach with the tools pointing down, so each stops at
+    it within 0.5 mm (tests/control/test_workspace_overshoot.py)."""
     collision_radius: float = 0.02
     """Radius r of each arm cylinder (m); arm cylinders closer than 2r + clearance are held."""
     collision_clearance: float = 0.01
