@@ -4,10 +4,10 @@
         --policy.path=CKPT --eval.n_episodes=3 --seed=1000 --output_dir=outputs/diag
 
 Takes every `daiss-eval` argument (one env: ``--eval.batch_size=1``, the default, so the
-tracker runs in this process). On every scanning frame it records what
-`PhaseTracker._view_is_stable` (phases.py) tests — the lesion visible, its lateral offset
-from the centre line (mm), the probe's net speed over the view window (mm/s), the
-frame-to-frame jitter of the lesion (mm) — and at the end prints one JSON line of their
+tracker runs in this process). On every scanning frame it records the tracker's own
+stable-view test (`PhaseTracker.last_view_check`, phases.py) — the lesion visible, its
+lateral offset from the centre line (mm), the probe's net speed over the view window
+(mm/s), the frame-to-frame jitter of the lesion (mm) — and at the end prints one JSON line of their
 distributions beside the tracker's limits; the frames go to ``<output_dir>/scan_frames.json``.
 A search problem shows as the lesion rarely visible; a precision one as it visible but off
 centre; an unsteady probe as the speed above its limit.
@@ -25,22 +25,29 @@ from lerobot_daiss import phases
 from lerobot_daiss.evaluation import policy_eval
 
 frames: list[dict] = []
-_view_is_stable = phases.PhaseTracker._view_is_stable
+_update = phases.PhaseTracker.update
 
 
-def _logged_view_test(tracker: phases.PhaseTracker, features) -> bool:
-    stable = _view_is_stable(tracker, features)
-    target = features.target
-    frame = {"visible": bool(target.visible), "stable": stable, "offset_mm": None}
-    frame["speed_mm_s"] = 1e3 * tracker._probe_speed() if tracker._frames_seen >= 2 else None
-    frame["jitter_mm"] = None
-    if target.visible:
-        frame["offset_mm"] = 1e3 * abs(float(target.centroid[0]))
-        if tracker._last_target is not None:
-            dx, dy = np.subtract(target.centroid, tracker._last_target)
-            frame["jitter_mm"] = 1e3 * float(np.hypot(dx, dy))
-    frames.append(frame)
-    return stable
+def _logged_update(tracker: phases.PhaseTracker, *args, **kwargs) -> phases.Phase:
+    """`PhaseTracker.update`, keeping the frame's `ViewCheck` (in mm) when it made one."""
+    tracker.last_view_check = None
+    phase = _update(tracker, *args, **kwargs)
+    check = tracker.last_view_check
+    if check is not None:
+
+        def mm(x: float) -> float | None:
+            return None if np.isnan(x) else 1e3 * x
+
+        frames.append(
+            {
+                "visible": check.visible,
+                "stable": check.stable,
+                "offset_mm": mm(check.offset),
+                "speed_mm_s": mm(check.speed),
+                "jitter_mm": mm(check.jitter),
+            }
+        )
+    return phase
 
 
 def _percentiles(values: list[float | None]) -> dict:
@@ -75,11 +82,11 @@ def summary(limits: phases.PhaseTrackerConfig) -> dict:
 
 
 def main() -> None:
-    phases.PhaseTracker._view_is_stable = _logged_view_test
+    phases.PhaseTracker.update = _logged_update
     try:
         policy_eval.main()
     finally:
-        phases.PhaseTracker._view_is_stable = _view_is_stable
+        phases.PhaseTracker.update = _update
     out = next((a.split("=", 1)[1] for a in sys.argv if a.startswith("--output_dir=")), ".")
     Path(out, "scan_frames.json").write_text(json.dumps(frames))
     print(json.dumps({"scanning_diagnosis": summary(phases.PhaseTrackerConfig())}))

@@ -184,3 +184,18 @@ def test_bad_config_and_dt_are_rejected():
         PhaseTrackerConfig(max_plane_angle=float("nan"))
     with pytest.raises(ValueError, match="dt"):
         PhaseTracker().update(features(), PROBE, far_needle(), ENTRY, 0.0)
+
+
+def test_the_view_check_reports_what_failed():
+    """`last_view_check` holds the quantities the stable-view test compared: a target 3 mm
+    off the centre line on a still probe fails on its offset alone."""
+    tracker = PhaseTracker()
+    assert tracker.last_view_check is None
+    run(tracker, [(features(), PROBE, far_needle())] * 3)
+    run(tracker, [(features(target_at=(0.003, 0.03)), PROBE, far_needle())] * 3)
+    check = tracker.last_view_check
+    assert check.visible and not check.stable
+    assert check.offset == pytest.approx(0.003)
+    assert check.speed == 0.0 and check.jitter == 0.0
+    tracker.reset()
+    assert tracker.last_view_check is None

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
@@ -34,6 +34,22 @@ class Phase(IntEnum):
 
 
 N_PHASES = len(Phase)
+
+
+class ViewCheck(NamedTuple):
+    """One scanning frame's stable-view test (`PhaseTracker.last_view_check`); NaN where a
+    quantity is not defined on this frame (the lesion not visible, too few frames)."""
+
+    visible: bool
+    """The lesion is detected in the image."""
+    offset: float
+    """|lateral offset| of its centroid from the centre line (m)."""
+    speed: float
+    """The probe's net speed over the view window (m/s)."""
+    jitter: float
+    """How far the centroid moved since the previous frame (m)."""
+    stable: bool
+    """All within the limits: the frame counts towards NEEDLE_ALIGNMENT."""
 
 
 @dataclass
@@ -98,6 +114,8 @@ class PhaseTracker:
         self._dt_history = np.zeros(n)
         """The time before each of those frames (s)."""
         self._frames_seen = 0
+        self.last_view_check: ViewCheck | None = None
+        """The stable-view test of the last scanning frame (None before one)."""
         self._last_target: tuple[float, float] | None = None
 
     def update(
@@ -163,15 +181,25 @@ class PhaseTracker:
     def _view_is_stable(self, features: UltrasoundFeatures) -> bool:
         c = self.config
         target = features.target
-        if not target.visible or abs(target.centroid[0]) > c.max_target_offset:
-            return False
-        if self._frames_seen < 2 or self._last_target is None:
-            return False
-        speed = self._probe_speed()
-        jitter = np.hypot(
-            target.centroid[0] - self._last_target[0], target.centroid[1] - self._last_target[1]
+        nan = float("nan")
+        offset = abs(float(target.centroid[0])) if target.visible else nan
+        speed = self._probe_speed() if self._frames_seen >= 2 else nan
+        jitter = nan
+        if target.visible and self._last_target is not None:
+            jitter = float(
+                np.hypot(
+                    target.centroid[0] - self._last_target[0],
+                    target.centroid[1] - self._last_target[1],
+                )
+            )
+        # (NaN compares False: an undefined quantity never passes its limit)
+        stable = bool(
+            offset <= c.max_target_offset
+            and speed <= c.max_probe_speed
+            and jitter <= c.max_target_jitter
         )
-        return bool(speed <= c.max_probe_speed and jitter <= c.max_target_jitter)
+        self.last_view_check = ViewCheck(bool(target.visible), offset, speed, jitter, stable)
+        return stable
 
     def _needle_converged(self, probe: Pose, needle: Pose, entry: np.ndarray) -> bool:
         c = self.config
