@@ -40,9 +40,10 @@ the tool pointing down, so the arm never gets to it. Every episode is seed 0's.
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from lerobot_daiss.control.target_queue import FACE_DECELERATION
-from lerobot_daiss.geometry import Pose
+from lerobot_daiss.geometry import Pose, quaternion
 from lerobot_daiss.robots.config_sim_follower_backend import SimFollowerConfig
 from lerobot_daiss.robots.sim_follower_backend import SimFollowerBackend
 from lerobot_daiss.sim.config_simulation import SimulationConfig
@@ -81,14 +82,10 @@ def backend():
     backend.disconnect()
 
 
-@pytest.mark.parametrize(
-    ("arm", "axis", "side", "start_xy"),
-    FACES,
-    ids=[f"{arm}-{'xyz'[axis]}{'+' if side > 0 else '-'}" for arm, axis, side, *_ in FACES],
-)
-def test_a_full_speed_stop_at_a_face_overshoots_it_by_at_most_half_a_millimetre(
-    backend, arm, axis, side, start_xy
-):
+def overshoot_at_face(backend, arm, axis, side, start_xy, turn=None) -> float:
+    """Drive ``arm``'s tool at full speed from `APPROACH_M` inside a face to `BEYOND_M`
+    beyond it, turning by the quaternion ``turn`` (base frame; None: not turning) on the
+    way; returns how far (m) its measured tip got beyond the face."""
     backend.start_episode(0)  # seed 0 from its start (a no-op right after connecting)
     sim = backend.sim
     probe, needle = sim.measured_tool_poses()
@@ -102,6 +99,7 @@ def test_a_full_speed_stop_at_a_face_overshoots_it_by_at_most_half_a_millimetre(
     start[axis] = face - side * APPROACH_M
     beyond = start.copy()
     beyond[axis] = face + side * BEYOND_M
+    turned = tool.quat if turn is None else quaternion.multiply(turn, tool.quat)
 
     tip, emitted = [], []
     step = sim.scene.step
@@ -110,14 +108,14 @@ def test_a_full_speed_stop_at_a_face_overshoots_it_by_at_most_half_a_millimetre(
         step()
         tip.append(sim.scene.tool_pose(arm, "base")[0][axis])
 
-    def send(position):
-        targets[arm] = Pose(position, tool.quat)
+    def send(position, quat):
+        targets[arm] = Pose(position, quat)
         backend.send(targets["probe"], targets["needle"])
         queue = sim.pipeline.probe_queue if arm == "probe" else sim.pipeline.needle_queue
         emitted.append(queue.current.position[axis])
 
     for _ in range(round(2.5 * RATE_HZ)):  # to the start, and settle
-        send(start)
+        send(start, tool.quat)
     measured = sim.measured_tool_poses()[0 if arm == "probe" else 1]
     inside = side * (face - measured.position[axis])
     assert inside == pytest.approx(APPROACH_M, abs=2e-3)
@@ -125,7 +123,7 @@ def test_a_full_speed_stop_at_a_face_overshoots_it_by_at_most_half_a_millimetre(
     try:
         del emitted[:]
         for _ in range(round(1.5 * RATE_HZ)):  # through the face
-            send(beyond)
+            send(beyond, turned)
     finally:
         sim.scene.step = step
 
@@ -133,9 +131,47 @@ def test_a_full_speed_stop_at_a_face_overshoots_it_by_at_most_half_a_millimetre(
     speeds = np.abs(np.diff(emitted)) * RATE_HZ
     assert speeds.max() == pytest.approx(cap, rel=1e-6)  # it did come at full speed
     assert speeds[-1] == 0.0 and emitted[-1] == pytest.approx(face, abs=1e-12)  # at the face
-    overshoot = float(np.max(side * (np.array(tip) - face)))
+    return float(np.max(side * (np.array(tip) - face)))
+
+
+@pytest.mark.parametrize(
+    ("arm", "axis", "side", "start_xy"),
+    FACES,
+    ids=[f"{arm}-{'xyz'[axis]}{'+' if side > 0 else '-'}" for arm, axis, side, *_ in FACES],
+)
+def test_a_full_speed_stop_at_a_face_overshoots_it_by_at_most_half_a_millimetre(
+    backend, arm, axis, side, start_xy
+):
+    overshoot = overshoot_at_face(backend, arm, axis, side, start_xy)
     print(
         f"{arm} {'xyz'[axis]}{'+' if side > 0 else '-'} face: overshoot {overshoot * 1e3:.3f} mm"
         f" (braking at {FACE_DECELERATION} m/s²)"
     )
+    assert overshoot <= MAX_OVERSHOOT_M
+
+
+TILT_RAD = np.radians(10.0)
+TURNS = [(0.0, 1.0), (1.0, 0.0), (-0.7, 0.7), (0.7, 0.7)]
+"""Horizontal axes (x, y) of the base frame the tool turns about, by `TILT_RAD`."""
+
+
+@pytest.mark.parametrize("axis_xy", TURNS, ids=[f"about({x:g},{y:g})" for x, y in TURNS])
+@pytest.mark.parametrize(
+    ("arm", "axis", "side", "start_xy"),
+    [("needle", 2, +1, None), ("probe", 2, +1, None), ("probe", 1, +1, None)],
+    ids=["needle-z+", "probe-z+", "probe-y+"],
+)
+def test_a_tool_turning_on_its_way_to_a_face_stops_there_too(
+    backend, arm, axis, side, start_xy, axis_xy
+):
+    """The excursions of ``daiss-safety-eval`` tilt the tool by up to 10° on the way out.
+    Turning, the joints move along a curved path; when the servos lagged by different times
+    (12–35 ms, before `sim.scene.servo_lead`), the tool left its straight path: here it
+    went 0.70–1.05 mm through the needle's top face turning about three of these axes (and
+    1.84 mm in the eval's excursions). Every joint now lags by the same time and the
+    straight stops' bound holds (measured: at most 0.32 mm)."""
+    rotvec = TILT_RAD * np.array([*axis_xy, 0.0]) / np.hypot(*axis_xy)
+    turn = quaternion.from_rotation(Rotation.from_rotvec(rotvec))
+    overshoot = overshoot_at_face(backend, arm, axis, side, start_xy, turn)
+    print(f"{arm} {'xyz'[axis]}+ face turning about {axis_xy}: overshoot {overshoot * 1e3:.3f} mm")
     assert overshoot <= MAX_OVERSHOOT_M

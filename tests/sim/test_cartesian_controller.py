@@ -168,3 +168,34 @@ def test_control_period_must_be_a_whole_number_of_physics_steps(scene):
     assert CartesianController(scene).physics_steps_per_tick == 10
     with pytest.raises(ValueError, match="physics"):
         CartesianController(scene, control_rate_hz=70.0)
+
+
+@pytest.mark.parametrize("arm", ["probe", "needle"])
+def test_every_joint_lags_a_joint_ramp_by_the_same_time(scene, arm):
+    """Each joint servo leads its reference by `servo_lead` (its own lag minus the fastest
+    joint's), so on a ramp every joint trails by the same time, the fastest joint's lag.
+    Without the lead the lags are the servos' own, 12-35 ms (joint 2 the slowest), and a
+    straight tool path bends (tests/control/test_workspace_overshoot.py, tilted cases)."""
+    from lerobot_daiss.sim.scene import servo_lead
+
+    scene.reset()
+    actuators = scene._ctrl[arm]
+    m = scene.model
+    kp = m.actuator_gainprm[actuators, 0]
+    own_lag = (-m.actuator_biasprm[actuators, 2] + m.dof_damping[scene._dof[arm]]) / kp
+    lead = servo_lead(m, actuators)
+    np.testing.assert_allclose(lead + own_lag.min(), own_lag)  # what the lead is
+    assert own_lag.max() > 2.5 * own_lag.min()  # the servos alone lag by different times
+
+    start = scene.joint_targets(arm)
+    speed = np.full(7, 0.2)  # rad/s, every joint; 0.3 s of ramp: ~0.06 rad
+    for k in range(1, 181):  # 180 physics steps of 1/600 s
+        scene.set_joint_targets(arm, start + speed * k * scene.timestep, speed)
+        scene.step()
+    lag_s = (scene.joint_targets(arm) - scene.joint_positions(arm)) / speed
+    # Steady ramp of a linear servo: lag = (kv + d)/kp − lead = the fastest joint's lag,
+    # less one physics step (each step's reference is the one at its end). 0.3 s is ≥ 8
+    # settling times (≈ 35 ms); inertia couplings of a 0.06 rad move: below 1.5 ms.
+    # Without the lead the spread is own_lag's, 23 ms.
+    np.testing.assert_allclose(lag_s, own_lag.min() - scene.timestep, atol=1.5e-3)
+    assert np.ptp(lag_s) < 1.5e-3

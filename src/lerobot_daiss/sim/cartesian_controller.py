@@ -13,7 +13,9 @@ targets need no transform). One tick of the controller, at ``control_rate_hz``:
    (open loop: the IK state is not reset to the measured joints, so a held target
    converges exactly and servo lag does not wind up);
 3. the scene's joint position servos are driven along a straight line in joint space from
-   the previous command to the new one, over the tick's physics steps.
+   the previous command to the new one, over the tick's physics steps, with that line's
+   velocity as feed-forward (`scene.servo_lead`), so all joints lag it by the same time
+   and the tool stays on its path.
 
 Why 60 Hz IK rather than IK every physics step: one tick costs two small QPs, about
 0.2 ms for both arms (``benchmarks/sim_ik.py``); at 60 Hz that is 4 solve pairs per 15 Hz
@@ -154,16 +156,19 @@ class CartesianController:
     def step(self, targets: Mapping[str, Pose]) -> None:
         """One control tick: solve the IK, then run the tick's physics steps.
 
-        The servo targets move linearly in joint space from the previous command to the
-        new one over the ``physics_steps_per_tick`` steps.
+        The servo references move linearly in joint space from the previous command to the
+        new one over the ``physics_steps_per_tick`` steps, at that line's velocity.
         """
         start = {arm: self.scene.joint_targets(arm) for arm in self._ik}
         goal = self.solve(targets)
+        velocity = {arm: (goal[arm] - start[arm]) / self.control_dt for arm in self._ik}
         n = self.physics_steps_per_tick
         for k in range(1, n + 1):
             alpha = k / n
             for arm in self._ik:
-                self.scene.set_joint_targets(arm, start[arm] + alpha * (goal[arm] - start[arm]))
+                self.scene.set_joint_targets(
+                    arm, start[arm] + alpha * (goal[arm] - start[arm]), velocity[arm]
+                )
             self.scene.step()
 
     def commanded_tool_pose(self, arm: str) -> Pose:

@@ -168,6 +168,29 @@ def load_triton_before_mesa() -> None:
         import triton  # noqa: F401
 
 
+def servo_lead(model: mujoco.MjModel, actuators: np.ndarray) -> np.ndarray:
+    """Per joint of ``actuators`` (position servos on hinge joints), how long (s) the servo
+    input leads a moving reference so that every joint lags it by the same time.
+
+    A MuJoCo position servo with joint damping d applies ``kp (u − q) − (kv + d) q̇``; driven
+    with ``u = q_ref`` along a ramp it lags by ``τ = (kv + d) / kp``: 12–35 ms for these
+    arms, different per joint. Joints lagging by different times put the tool off its path
+    (1.8 mm through a workspace face on a tilting approach, ``daiss-safety-eval``). With
+    ``u = q_ref + (τ − τ_min) q̇_ref`` every joint lags by the fastest one's ``τ_min``: the
+    arm follows its joint path ``τ_min`` late, on it (0.47 mm there).
+
+    Not the full lead τ, which removes the lag: a critically damped servo then overshoots
+    each stop by ``v / (e ω)`` (≈ 0.5 mm at 0.25 m/s), and an arm the collision gate halts
+    ends up nearer the other arm than its held target. With it ``daiss-safety-eval`` kept
+    149 of 200 manoeuvres held near the other arm (measured clearance 10.65 mm, c = 10 mm).
+    ``kp`` and ``kv`` (from ``dampratio``) are read from the compiled model."""
+    kp = model.actuator_gainprm[actuators, 0]
+    kv = -model.actuator_biasprm[actuators, 2]
+    damping = model.dof_damping[model.jnt_dofadr[model.actuator_trnid[actuators, 0]]]
+    lag = (kv + damping) / kp
+    return lag - lag.min()
+
+
 class DaissScene:
     """The MuJoCo model and state of the work cell, with accessors in the system's frames.
 
@@ -193,6 +216,8 @@ class DaissScene:
         self._qpos: dict[str, np.ndarray] = {}
         self._dof: dict[str, np.ndarray] = {}
         self._ctrl: dict[str, np.ndarray] = {}
+        self._servo_lead: dict[str, np.ndarray] = {}
+        self._reference: dict[str, np.ndarray] = {}
         self._base_body: dict[str, int] = {}
         self._tip_site: dict[str, int] = {}
         numbers = range(1, N_ARM_JOINTS + 1)
@@ -203,6 +228,7 @@ class DaissScene:
             self._ctrl[arm] = np.array(
                 [m.actuator(f"{spec.prefix}actuator{i}").id for i in numbers]
             )
+            self._servo_lead[arm] = servo_lead(m, self._ctrl[arm])
             self._base_body[arm] = m.body(f"{spec.prefix}base").id
             self._tip_site[arm] = m.site(spec.prefix + spec.tip_site).id
         self._probe_geoms = frozenset(
@@ -264,6 +290,7 @@ class DaissScene:
             q = np.clip(q, *self.joint_limits(arm))
             d.qpos[self._qpos[arm]] = q
             d.ctrl[self._ctrl[arm]] = q
+            self._reference[arm] = q
         self.needle_tissue.reset(d)
         self.set_target_marker(None)
         mujoco.mj_forward(m, d)
@@ -286,15 +313,23 @@ class DaissScene:
         self.data.qpos[self._qpos[arm]] = q
         self.data.qvel[self._dof[arm]] = 0.0
         self.data.ctrl[self._ctrl[arm]] = q
+        self._reference[arm] = np.array(q, dtype=float)
         mujoco.mj_forward(self.model, self.data)
 
     def joint_targets(self, arm: str) -> np.ndarray:
-        """Current joint position servo targets (rad)."""
-        return self.data.ctrl[self._ctrl[arm]].copy()
+        """Current joint position servo reference (rad), without the velocity lead."""
+        return self._reference[arm].copy()
 
-    def set_joint_targets(self, arm: str, q: np.ndarray) -> None:
-        """Set the joint position servo targets (rad); clamped to the joint limits."""
-        self.data.ctrl[self._ctrl[arm]] = q
+    def set_joint_targets(
+        self, arm: str, q: np.ndarray, velocity: np.ndarray | None = None
+    ) -> None:
+        """Servo the arm to the reference ``q`` (rad) moving at ``velocity`` (rad/s; None: at
+        rest). The servo input leads the reference by `servo_lead` · ``velocity``, so all
+        joints lag a moving reference by the same time; MuJoCo clamps it to the joint
+        limits."""
+        self._reference[arm] = np.array(q, dtype=float)
+        u = self._reference[arm] if velocity is None else q + self._servo_lead[arm] * velocity
+        self.data.ctrl[self._ctrl[arm]] = u
 
     def joint_limits(self, arm: str) -> tuple[np.ndarray, np.ndarray]:
         """Lower and upper joint limits (rad) as modelled."""
