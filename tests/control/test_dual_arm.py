@@ -71,19 +71,23 @@ def test_colliding_interpolation_is_stopped_by_the_gate_and_the_goal_stays_pendi
     # The needle is commanded onto the probe (FR3 x = 0.42): the gate stops it short.
     goal = Pose(np.array([0.58, 0.0, 0.2]), DOWN)
     pipeline.submit(Pose(np.array([0.4, 0.0, 0.2]), DOWN), goal)
-    blocked, first_blocked = 0, None
+    blocked, first_blocked, held_at = 0, None, None
     for tick in range(500):
         result = pipeline.tick()
         assert result.d_min >= pipeline.gate.threshold
         assert not result.probe_blocked  # the probe is parked
         if result.needle_blocked and first_blocked is None:
-            first_blocked = tick
+            first_blocked, held_at = tick, result.needle.position.copy()
         blocked += result.needle_blocked
     # Held short of the probe, on its last safe target, for as long as the probe stays:
-    # once blocked, the needle retries its goal every tick and is blocked every tick.
+    # once blocked, the needle retries its goal every tick, restarting from rest, so it
+    # may creep on by the few short first steps that still keep the clearance (measured:
+    # 0.1 mm in 18 steps, blocked on the other 235 of 253 ticks).
     assert np.linalg.norm(result.needle.position - goal.position) > 0.01
     assert result.needle_blocked and result.needle_pending and not result.probe_pending
-    assert first_blocked is not None and blocked == 500 - first_blocked > 200
+    assert first_blocked is not None and 500 - first_blocked > 200
+    assert blocked >= 0.9 * (500 - first_blocked)
+    assert np.linalg.norm(result.needle.position - held_at) < 0.5e-3
     assert pipeline.gate.blocked_count == blocked
     assert pipeline.gate.needle_blocked_count == blocked and pipeline.gate.probe_blocked_count == 0
     np.testing.assert_array_equal(pipeline.needle_queue.goal.position, goal.position)  # kept
@@ -275,3 +279,41 @@ def test_the_face_deceleration_is_a_command_path_setting():
     assert slow_ticks[0.5] >= 30 > slow_ticks[5.0]
     with pytest.raises(ValueError, match="face_deceleration"):
         CommandPathConfig(face_deceleration=0.0)
+
+
+def test_an_arm_held_beside_the_other_moves_off_at_once_when_sent_away():
+    """The needle creeps up to the parked probe at 1 cm/s, each step charged its (short)
+    length, until the gate holds it; then it is sent 10 cm straight away. The arms follow
+    their targets one tick late (measured = last tick's executed pair), so every check
+    charges each step's whole length as the arm allowance. Before the approach margin and
+    the restart from rest, the approach ended within one full-speed step (4.2 mm) of the
+    clearance and the first step away, at full speed, was charged 4.2 mm: the needle stayed
+    held for good. Now the approach stops ``approach_margin`` short, the first step away is
+    0.17 mm, and the needle leaves within a tick."""
+    probe, needle_start = vertical(0.5, 0.0), vertical(0.58, 0.0)
+    pipeline = GATE_PATH.build(probe, needle_start, np.eye(4), 60, 60)
+    measured = (probe, needle_start)
+
+    def tick():
+        nonlocal measured
+        result = pipeline.tick(*measured).copy()
+        measured = (result.probe, result.needle)
+        return result
+
+    x, results = 0.58, []
+    while x > 0.5 and not (results and results[-1].needle_blocked):
+        x -= 0.01 / 60  # 1 cm/s towards the probe
+        pipeline.submit(probe, vertical(x, 0.0))
+        results.append(tick())
+    assert results[-1].needle_blocked, "the approach was meant to be held"
+    held_x = results[-1].needle.position[0]
+    centre_gap = held_x - 0.5 - GATE_PATH.collision_radius * 2 - GATE_PATH.collision_clearance
+    # Held with the approach margin (3 mm) in hand, give or take the last 0.17 mm step.
+    assert GATE_PATH.approach_margin - 0.5e-3 <= centre_gap <= GATE_PATH.approach_margin + 0.5e-3
+
+    away = vertical(held_x + 0.1, 0.0)
+    pipeline.submit(probe, away)
+    leaving = [tick() for _ in range(120)]
+    assert not any(result.needle_blocked for result in leaving[1:])
+    np.testing.assert_allclose(leaving[-1].needle.position, away.position, atol=1e-9)
+    check_clearance_and_speed(pipeline, results + leaving)

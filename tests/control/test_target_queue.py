@@ -3,6 +3,7 @@ import pytest
 from hypothesis import assume, given
 from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
+from scipy.spatial.transform import Rotation
 
 from lerobot_daiss.control import (
     FR3_CARTESIAN_LIMITS,
@@ -234,3 +235,35 @@ def test_a_goal_a_hair_beyond_the_face_is_still_reached():
 def test_the_face_deceleration_must_be_positive():
     with pytest.raises(ValueError, match="face_deceleration"):
         TargetQueue(Pose(np.zeros(3), IDENTITY), DT, CMD, face_deceleration=0.0)
+
+
+def test_a_held_queue_restarts_from_rest():
+    """After `resume_from` (the gate held the arm) the output's speed ramps up from 0 by
+    ``resume_acceleration · Δt`` per step to the cap, instead of a full-speed first step
+    (which the gate charges in full against the clearance)."""
+    a, v_max = 0.6, 0.25
+    queue = TargetQueue(Pose(np.zeros(3), IDENTITY), DT, CMD, v_max, 1.0, resume_acceleration=a)
+    queue.push(Pose(np.array([1.0, 0.0, 0.0]), IDENTITY))
+    free = [queue.step().position[0] for _ in range(3)]
+    assert np.diff([0.0, *free]) == pytest.approx(v_max * DT)  # no ramp before a hold
+    queue.resume_from(Pose(np.array([free[-1], 0.0, 0.0]), IDENTITY))
+    path = [free[-1]] + [queue.step().position[0] for _ in range(round(1.0 / DT))]
+    speeds = np.diff(path) / DT
+    ramp = int(v_max / (a * DT))  # steps below full speed
+    np.testing.assert_allclose(speeds[:ramp], a * DT * np.arange(1, ramp + 1), rtol=1e-9)
+    np.testing.assert_allclose(speeds[ramp:], v_max, rtol=1e-9)
+
+
+def test_a_held_queue_turns_from_rest_too():
+    """The angular cap ramps in proportion to the linear one, also for a pure rotation."""
+    queue = TargetQueue(Pose(np.zeros(3), IDENTITY), DT, CMD, 0.25, 1.0, resume_acceleration=0.6)
+    turned = quaternion.from_rotation(Rotation.from_rotvec([0.0, 0.0, 0.5]))
+    queue.push(Pose(np.zeros(3), turned))
+    queue.resume_from(Pose(np.zeros(3), IDENTITY))
+    first = quaternion.angle_between(queue.step().quat, IDENTITY)
+    assert first == pytest.approx(0.6 * DT / 0.25 * 1.0 * DT, rel=1e-4)  # angle_between: ~1e-5
+
+
+def test_resume_acceleration_must_be_positive():
+    with pytest.raises(ValueError, match="resume_acceleration"):
+        TargetQueue(Pose(np.zeros(3), IDENTITY), DT, CMD, resume_acceleration=0.0)

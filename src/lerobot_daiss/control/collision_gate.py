@@ -46,7 +46,17 @@ the arm were on it.
 Decision. The gate tries (new probe, new needle), then (new probe, held needle), then
 (held probe, new needle), and otherwise holds both. Every pair it executes passes the
 check above, except when both arms hold: the held pair is returned as it is, its margin
-with the current lag (``d_min``) then possibly below ``2r + c``. A coarse check in plain
+with the current lag (``d_min``) then possibly below ``2r + c``.
+
+Approach margin (hysteresis). A candidate that brings the tools closer than the held pair
+(the static distance of the two tools' hull capsules, below) must also keep
+``approach_margin`` h in hand on its arm-cylinder pairs; one that does not may use it. Why:
+each step is charged its whole length against c (the arm allowance), so an arm held with
+less than one step of margin could never move again, even straight away from the other
+arm (``daiss-safety-eval``: 8 of 200 manoeuvres ended held, 180 once a held arm restarted
+from rest and crept up to the clearance). Approaches now stop h short of c, and a held arm
+moving off needs its first step (`TargetQueue` restarts a held arm from rest: 0.17 mm) and
+both arms' residual lags (below 1 mm) to fit in h. A coarse check in plain
 floats comes first (each arm's capsules inside one hull capsule on its tool axis): arms
 far apart pass it without the exact one. The exact check takes every capsule pair of every
 candidate pair in one `SegmentDistances` call (exact to rounding).
@@ -140,19 +150,22 @@ class CollisionGate:
         probe_tool=(),
         needle_tool=(),
         tool_clearance: float = 0.0,
+        approach_margin: float = 0.003,
         enabled: bool = True,
     ):
         """Arm cylinders: ``probe_segment``, ``needle_segment`` ``(2, 3)`` end points (m) in
         each tool-tip frame, ``radius`` r and ``clearance`` c (m). Tool capsules:
         ``probe_tool``, ``needle_tool`` rows ``(x0, y0, z0, x1, y1, z1, radius)`` (m, tool-tip
         frame; none: that tool is not modelled), ``tool_clearance`` (m) between the two
-        tools' capsules. ``fr3_T_panda``: 4×4 pose of the Panda base in the FR3 base.
+        tools' capsules; ``approach_margin`` h (m, module docstring). ``fr3_T_panda``: 4×4
+        pose of the Panda base in the FR3 base.
         ``enabled=False``: the gate executes every pair and checks nothing (``d_min`` inf),
         to measure what it prevents."""
         self.enabled = bool(enabled)
         self.radius = check_length(radius, "radius")
         self.clearance = check_length(clearance, "clearance")
         self.tool_clearance = check_length(tool_clearance, "tool_clearance")
+        self.approach_margin = check_length(approach_margin, "approach_margin")
         self.threshold = 2.0 * self.radius + self.clearance
         t = check_rigid_transform(fr3_T_panda, "fr3_T_panda")
         self._panda_rot = t[:3, :3].copy()
@@ -204,6 +217,14 @@ class CollisionGate:
         self._folds = _halving_folds(rows)
         self._block = rows[0]
         """``block[probe slot, needle slot]`` once `_folds` have folded the rows onto it."""
+        self._arm_margins = (self._margins[0], self._margins[1:, 0])
+        """The margins of the pairs with an arm cylinder: the probe's with every needle
+        capsule, every probe tool capsule with the needle's."""
+        arm_rows = np.empty((np_ + nn - 1, 2, 2))
+        self._arm_rows = (arm_rows[:nn], arm_rows[nn:])
+        self._arm_folds = _halving_folds(arm_rows)
+        self._arm_block = arm_rows[0]
+        """``arm_block[probe slot, needle slot]``: the smallest arm-cylinder pair margin."""
         self._result = GateResult(None, None, math.inf, False, False)
         self._held: tuple[Pose, Pose] | None = None
         self._counts = np.zeros(3, dtype=np.int64)
@@ -335,12 +356,13 @@ class CollisionGate:
         # for NaN (a NaN pose): then both hold.
         block = self._exact_margins()
         counts = self._counts
-        if (margin := block.item(_NEW, _NEW)) >= 0.0:
+        held_gap = arm_p.static_hull_gap(_HELD, arm_n, _HELD)
+        if (margin := block.item(_NEW, _NEW)) >= 0.0 and self._may(_NEW, _NEW, held_gap):
             probe_ok = needle_ok = True
-        elif (margin := block.item(_NEW, _HELD)) >= 0.0:
+        elif (margin := block.item(_NEW, _HELD)) >= 0.0 and self._may(_NEW, _HELD, held_gap):
             probe_ok, needle_ok = True, False
             np.add(counts, _NEEDLE_HELD, out=counts)
-        elif (margin := block.item(_HELD, _NEW)) >= 0.0:
+        elif (margin := block.item(_HELD, _NEW)) >= 0.0 and self._may(_HELD, _NEW, held_gap):
             probe_ok, needle_ok = False, True
             np.add(counts, _PROBE_HELD, out=counts)
         else:
@@ -357,6 +379,14 @@ class CollisionGate:
         return self._executed(
             executed_probe, executed_needle, margin + self.threshold, not probe_ok, not needle_ok
         )
+
+    def _may(self, probe_slot: int, needle_slot: int, held_gap: float) -> bool:
+        """Whether a candidate pair with a margin ≥ 0 may be executed: it keeps the approach
+        margin on its arm-cylinder pairs, or it does not bring the tools closer than the
+        held pair's ``held_gap`` (module docstring)."""
+        if self._arm_block.item(probe_slot, needle_slot) >= self.approach_margin:
+            return True
+        return self._probe.static_hull_gap(probe_slot, self._needle, needle_slot) >= held_gap
 
     def _executed(
         self, probe: Pose, needle: Pose, d_min: float, probe_blocked: bool, needle_blocked: bool
@@ -418,6 +448,15 @@ class CollisionGate:
         np.copyto(scratch, self._lag_sum4)
         scratch *= self._arm_pairs
         margins -= scratch
+        cylinder_rows, tool_rows = self._arm_rows
+        cylinder_margins, tool_margins = self._arm_margins
+        np.copyto(cylinder_rows, cylinder_margins)
+        np.copyto(tool_rows, tool_margins)
+        folds, i = self._arm_folds, 0
+        while i < len(folds):
+            lo, hi = folds[i]
+            np.minimum(lo, hi, out=lo)
+            i += 1
         folds, i = self._folds, 0
         while i < len(folds):  # (not a for loop: its iterator would be allocated)
             lo, hi = folds[i]
@@ -553,23 +592,28 @@ class _ArmCapsules:
         """Lower bound of the new pair's margin plus the larger clearance (m): the two
         hulls' gap, each hull inflated by `_HULL_LAG` times its lag (the swept path and the
         arm allowance) and by its turn (``2 sin(θ/2)`` times its reach)."""
-        (lo, hi), (olo, ohi) = self._hull_z, other._hull_z
-        t, a = self.tip[_NEW], self.zaxis[_NEW]
-        u, b = other.tip[_NEW], other.zaxis[_NEW]
-        d = segment_distance_floats(
-            (t[0] + lo * a[0], t[1] + lo * a[1], t[2] + lo * a[2]),
-            (t[0] + hi * a[0], t[1] + hi * a[1], t[2] + hi * a[2]),
-            (u[0] + olo * b[0], u[1] + olo * b[1], u[2] + olo * b[2]),
-            (u[0] + ohi * b[0], u[1] + ohi * b[1], u[2] + ohi * b[2]),
-        )[0]
         return (
-            d
+            self.static_hull_gap(_NEW, other, _NEW)
             - self._hull_radius
             - other._hull_radius
             - _HULL_LAG * (self.lag[_NEW] + other.lag[_NEW])
             - self.chord[_NEW] * self._hull_reach
             - other.chord[_NEW] * other._hull_reach
         )
+
+    def static_hull_gap(self, slot: int, other: _ArmCapsules, other_slot: int) -> float:
+        """Distance (m) between the centre segments of this arm's hull capsule at ``slot``'s
+        target and the other arm's at ``other_slot``'s, without lag: how close the two
+        tools are there."""
+        (lo, hi), (olo, ohi) = self._hull_z, other._hull_z
+        t, a = self.tip[slot], self.zaxis[slot]
+        u, b = other.tip[other_slot], other.zaxis[other_slot]
+        return segment_distance_floats(
+            (t[0] + lo * a[0], t[1] + lo * a[1], t[2] + lo * a[2]),
+            (t[0] + hi * a[0], t[1] + hi * a[1], t[2] + hi * a[2]),
+            (u[0] + olo * b[0], u[1] + olo * b[1], u[2] + olo * b[2]),
+            (u[0] + ohi * b[0], u[1] + ohi * b[1], u[2] + ohi * b[2]),
+        )[0]
 
     def sweep(self) -> None:
         """Both slots' capsules at their targets, swept over the lag from the measured

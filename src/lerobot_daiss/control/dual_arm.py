@@ -8,8 +8,8 @@ heading to, then hold, their last accepted targets.
 A goal the collision gate blocks is kept, not dropped. While the gate holds an arm on its
 last safe target, the arm's queue keeps its goal and restarts its segment from the held
 pose every tick, so the arm resumes toward the goal as soon as its next step is safe,
-without a new command, and never jumps (it moves on from where it was held, within the
-speed caps). A new command replaces the goal, as always. Why: whoever commands a pose, a
+without a new command, and never jumps (it moves on from where it was held, from rest and
+within the speed caps). A new command replaces the goal, as always. Why: whoever commands a pose, a
 clinician or a policy, expects it to be reached once it is safe to; dropping the goal
 would leave the arm silently short until a new command, which never comes when a policy
 sends one goal and waits, or while the Robot holds. Each `TickResult` says which arm is held
@@ -40,7 +40,11 @@ from lerobot_daiss.control.collision_gate import (
     check_segment,
 )
 from lerobot_daiss.control.limits import FR3_CARTESIAN_LIMITS, PANDA_CARTESIAN_LIMITS
-from lerobot_daiss.control.target_queue import FACE_DECELERATION, TargetQueue
+from lerobot_daiss.control.target_queue import (
+    FACE_DECELERATION,
+    RESUME_ACCELERATION,
+    TargetQueue,
+)
 from lerobot_daiss.control.workspace import WorkspaceLimits
 from lerobot_daiss.geometry.pose import Pose, pose_floats
 from lerobot_daiss.geometry.transform import check_rigid_transform, invert_transform
@@ -223,6 +227,9 @@ class CommandPathConfig:
     """Deceleration (m/s²) at which a tool tip comes to rest at a workspace face
     (`TargetQueue`): lower keeps the arm's overshoot past the face smaller, higher lets it
     travel at full speed closer to the face."""
+    resume_acceleration: float = RESUME_ACCELERATION
+    """Acceleration (m/s²) from rest of a tool tip the collision gate held (`TargetQueue`):
+    its first step after the hold is short enough to pass the gate beside the other arm."""
     workspace_world: tuple[tuple[float, ...], tuple[float, ...]] = (
         (0.3, -0.25, 0.02),
         (0.7, 0.3, 0.45),
@@ -255,15 +262,19 @@ class CommandPathConfig:
     (1.1–2.8 mm over the scripted clinician's seeds 0–10), so the tools' capsules are only
     kept from touching."""
 
+    approach_margin: float = 0.003
+    """Margin (m) a command bringing the tools closer must keep beyond c on the arm-cylinder
+    pairs, so that an arm the gate holds can always move off again (`CollisionGate`)."""
+
     collision_gate: bool = True
     """False: the gate executes every pair and checks nothing, to measure what it prevents
     (``daiss-safety-eval --no-gate``); the model above is still validated."""
 
     def __post_init__(self) -> None:
-        if not (np.isfinite(self.face_deceleration) and self.face_deceleration > 0.0):
-            raise ValueError(
-                f"face_deceleration must be a positive number of m/s², got {self.face_deceleration}"
-            )
+        for name in ("face_deceleration", "resume_acceleration"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be a positive number of m/s², got {value}")
         self.gate_arguments()  # raises ValueError naming a bad collision field
 
     def gate_arguments(self) -> dict:
@@ -277,6 +288,7 @@ class CommandPathConfig:
             "probe_tool": check_capsules(self.probe_tool, "probe_tool"),
             "needle_tool": check_capsules(self.needle_tool, "needle_tool"),
             "tool_clearance": check_length(self.tool_clearance, "tool_clearance"),
+            "approach_margin": check_length(self.approach_margin, "approach_margin"),
             "enabled": bool(self.collision_gate),
         }
 
@@ -306,7 +318,10 @@ class CommandPathConfig:
         panda_T_fr3 = invert_transform(fr3_T_panda)
         in_panda = corners @ panda_T_fr3[:3, :3].T + panda_T_fr3[:3, 3]
         speeds = (self.max_linear_speed, self.max_angular_speed)
-        braking = {"face_deceleration": self.face_deceleration}
+        braking = {
+            "face_deceleration": self.face_deceleration,
+            "resume_acceleration": self.resume_acceleration,
+        }
         return DualArmCommandPipeline(
             TargetQueue(probe, dt, command_dt, *speeds, FR3_CARTESIAN_LIMITS, **braking),
             TargetQueue(needle, dt, command_dt, *speeds, PANDA_CARTESIAN_LIMITS, **braking),

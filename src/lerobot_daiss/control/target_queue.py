@@ -14,6 +14,14 @@ at full speed and stopped dead, a step of the velocity to zero, and the arm foll
 overshot the face by 2–4 mm at 0.25 m/s (tests/control/test_workspace_overshoot.py). The
 braking shortens α's step, never leaves the segment, and only slows the output.
 
+Starting from a hold. `resume_from` (the collision gate held the arm) restarts from rest:
+the output's speed caps ramp up from 0 at ``resume_acceleration`` (the angular cap in
+proportion), instead of the segment's first step being a full-speed one. The gate charges
+each step's length against the clearance (the arm may stray by its whole lag), so an arm
+held closer to the other than one full-speed step (4.2 mm at 60 Hz) could never move off
+again, even straight away from it: ``daiss-safety-eval`` had 8 of 200 manoeuvres end held.
+The first step after a hold is ``a·Δt²`` (0.17 mm at 0.6 m/s², 60 Hz).
+
 Allocation: `push_validated`, `resume_from` and `step` allocate nothing. The state is
 plain floats and `step` writes into a pose buffer (the queue's own, or ``out``).
 """
@@ -34,6 +42,10 @@ Franka's Cartesian limits (Panda 13, FR3 9 m/s²): what sets it is how closely t
 follows its target (the bound is derived in tests/control/test_workspace_overshoot.py).
 From the sim's 0.25 m/s cap, braking starts 52 mm before a face."""
 
+RESUME_ACCELERATION = 0.6
+"""Default acceleration (m/s²) of the output's speed cap from rest after a hold
+(`TargetQueue.resume_from`): full speed (0.25 m/s) after 0.42 s."""
+
 
 class TargetQueue:
     """Interpolates one arm's tool-tip targets (arm base frame) to the control rate."""
@@ -48,14 +60,16 @@ class TargetQueue:
         ceiling: CartesianSpeedLimits = PANDA_CARTESIAN_LIMITS,
         workspace: WorkspaceLimits | None = None,
         face_deceleration: float = FACE_DECELERATION,
+        resume_acceleration: float = RESUME_ACCELERATION,
     ):
         """Periods in s; speed caps in m/s and rad/s, default and upper bound ``ceiling``;
         ``workspace``: the box whose faces the output brakes for (None: no braking);
-        ``face_deceleration`` in m/s²."""
+        ``face_deceleration`` and ``resume_acceleration`` in m/s²."""
         for name, value in (
             ("control_period", control_period),
             ("command_period", command_period),
             ("face_deceleration", face_deceleration),
+            ("resume_acceleration", resume_acceleration),
         ):
             if not (math.isfinite(value) and value > 0.0):
                 raise ValueError(f"{name} must be a positive number (SI units), got {value}")
@@ -70,6 +84,7 @@ class TargetQueue:
         self.workspace = workspace
         """The box (arm base frame) whose faces the output comes to rest at; None: none."""
         self.face_deceleration = float(face_deceleration)
+        self.resume_acceleration = float(resume_acceleration)
         self._arc = SlerpArc((1.0, 0.0, 0.0, 0.0), (1.0, 0.0, 0.0, 0.0))
         self._output = Pose.buffer()
         self.reset(start)
@@ -91,6 +106,11 @@ class TargetQueue:
         """How far along the segment the output is, 0 → 1."""
         self._d_alpha = 1.0
         """α's step per control period at the speed caps."""
+        self._length = 0.0
+        self._angle = 0.0
+        """The segment's length (m) and rotation angle (rad)."""
+        self._ramp_speed = math.inf
+        """The linear speed cap (m/s) while restarting from a hold; inf: not restarting."""
 
     @property
     def current(self) -> Pose:
@@ -128,9 +148,11 @@ class TargetQueue:
 
     def resume_from(self, pose: Pose) -> None:
         """Head for the same goal again, from ``pose`` (a validated pose: where the collision
-        gate holds the arm). The segment restarts there, so the emitted poses stay
-        continuous and within the caps; the goal is kept. Allocates nothing."""
+        gate holds the arm). The segment restarts there, from rest (module docstring), so
+        the emitted poses stay continuous and within the caps; the goal is kept. Allocates
+        nothing."""
         self._position, self._quat = pose.floats()
+        self._ramp_speed = 0.0
         self._aim(self._goal_position, self._goal_quat)
 
     def step(self, out: Pose | None = None) -> Pose:
@@ -161,12 +183,17 @@ class TargetQueue:
         self._goal_quat = arc.end_wxyz
         self._alpha = 0.0
         self._d_alpha = self.control_period / duration
+        self._length = distance
+        self._angle = angle
 
     def _advance(self) -> None:
-        """α's step: at the caps, shortened to brake for the faces ahead."""
+        """α's step: at the caps, shortened to brake for the faces ahead and, restarting
+        from a hold, to the ramping speed cap."""
         d_alpha = self._d_alpha
         if self.workspace is not None:
             d_alpha = _smaller(d_alpha, self._braking_step())
+        if self._ramp_speed < self.max_linear_speed:
+            d_alpha = _smaller(d_alpha, self._ramp_step())
         alpha = _smaller(1.0, self._alpha + d_alpha)
         self._alpha = alpha
         if alpha >= 1.0:
@@ -176,6 +203,20 @@ class TargetQueue:
         ox, oy, oz = self._offset
         self._position = (sx + alpha * ox, sy + alpha * oy, sz + alpha * oz)
         self._quat = self._arc.wxyz_at(alpha)
+
+    def _ramp_step(self) -> float:
+        """The largest α step within the ramping caps, which grow by ``resume_acceleration
+        · Δt`` (the angular one in proportion) per step; the ramp ends at the caps."""
+        dt = self.control_period
+        speed = self._ramp_speed + self.resume_acceleration * dt
+        self._ramp_speed = speed if speed < self.max_linear_speed else math.inf
+        step = math.inf
+        if self._length > 0.0:
+            step = speed * dt / self._length
+        if self._angle > 0.0:
+            turn = speed / self.max_linear_speed * self.max_angular_speed * dt / self._angle
+            step = _smaller(step, turn)
+        return step
 
     def _braking_step(self) -> float:
         """The largest α step with which, on every axis, the output heads for the face
