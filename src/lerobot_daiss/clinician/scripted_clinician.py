@@ -5,12 +5,17 @@ the ultrasound image features) to the 14-D action, like a sonographer and an
 interventionalist working together. It never reads simulator ground truth. It is a state
 machine over `Step`s, one method each:
 
-0. TRAVEL, DESCEND, PRESS: probe over the plan target (the pre-operative prior until
-   refined), descend until the image shows contact, press ``press_depth`` further;
-1. SWEEP_START, SWEEP, RETURN, CENTRE, HOLD_VIEW: sweep along the probe's elevation axis
-   (±``sweep_half_range`` around the prior) while reading the image, stop once the target
+0. TRAVEL, DESCEND, PRESS: probe over the start of the sweep, ``sweep_half_range`` before
+   the plan target (the pre-operative prior until refined) along the probe's elevation
+   axis, descend until the image shows contact, press ``press_depth`` further;
+1. SWEEP, RETURN, CENTRE, HOLD_VIEW: sweep along the elevation axis (to
+   ``sweep_half_range`` past the prior) while reading the image, stop once the target
    has come and gone, go back to the elevation of the largest lesion cross-section
-   (`largest_section`), centre the lesion laterally and hold still. The moment the
+   (`largest_section`), centre the lesion laterally and hold still; nothing found:
+   SWEEP_START back to a wider sweep's start and again. One direction of sweep per pass,
+   so a policy imitating it sees the probe go one way over the lesion before it has
+   passed it (it used to land on the prior, sweep back to the start, then forward: the
+   same view, pose and plan, with opposite actions). The moment the
    tracker accepts a view (phase 2), wherever the sweep is, the probe holds it there
    (`_follow_tracker`): in a demonstration the phase alone says whether the probe scans;
 2. NEEDLE_ALIGN, NEEDLE_PRE_ENTRY, NEEDLE_APPROACH (tracker in phase 2): needle to a
@@ -246,15 +251,19 @@ class ScriptedClinician:
     # -- probe: positioning and scanning ------------------------------------------------
 
     def _travel(self, view: View) -> None:
-        """Beam down, to ``hover_height`` above the prior surface over the plan target."""
+        """Beam down, to ``hover_height`` above the prior surface over the sweep's start:
+        ``sweep_half_range`` before the plan target along the elevation axis."""
         plan = view.obs.plan
         self.probe_quat = PROBE_DOWN
-        goal = np.array([plan.target[0], plan.target[1], plan.entry[2] + self.config.hover_height])
+        centre = np.array(
+            [plan.target[0], plan.target[1], plan.entry[2] + self.config.hover_height]
+        )
+        goal = centre - self._sweep_half_range * ELEVATION
         self.probe_cmd, there = _toward(
             self.probe_cmd, goal, self._probe_step(self.config.travel_speed)
         )
         if there:
-            self._scan_centre = goal.copy()
+            self._scan_centre = centre
             self._goto(Step.DESCEND)
 
     def _descend(self, view: View) -> None:
@@ -273,10 +282,11 @@ class ScriptedClinician:
         self.probe_cmd, there = _toward(self.probe_cmd, goal, step)
         if there:
             self._scan_centre[2] = goal[2]
-            self._goto(Step.SWEEP_START)
+            self._goto(Step.SWEEP)
 
     def _sweep_start(self, view: View) -> None:
-        """To the sweep's −elevation end, noting sightings on the way."""
+        """Back to the (wider) sweep's −elevation end for a rescan, noting sightings on the
+        way."""
         self._record_sighting(view)
         goal = self._scan_centre - self._sweep_half_range * ELEVATION
         step = self._probe_step(self.config.scan_speed)
