@@ -37,8 +37,12 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
+# One pytest worker per core, one thread each; a test file stays on one worker (its
+# module fixtures are built once) and the files that bind fixed ports share one
+# (tests/conftest.py). TEST_WORKERS=0 runs in this process.
+TEST_WORKERS ?= auto
 test: $(STAMP) system-deps
-	$(VENV)/bin/python -m pytest -q --durations=25
+	OMP_NUM_THREADS=1 $(VENV)/bin/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --durations=25
 
 test-fast: $(STAMP) system-deps
 	$(VENV)/bin/python -m pytest -q -m 'not slow'

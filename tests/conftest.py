@@ -6,6 +6,7 @@ os.environ.setdefault("HF_HUB_OFFLINE", "1")
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("LP_NUM_THREADS", "0")
 
+import pytest
 from hypothesis import HealthCheck, settings
 
 # Locally hypothesis explores new examples each run; in CI (CI=true) it draws the same ones
@@ -18,3 +19,22 @@ settings.register_profile(
     derandomize=bool(os.environ.get("CI")),
 )
 settings.load_profile("daiss")
+
+# Parallel runs (`make test`: pytest-xdist, --dist loadgroup). Each test file is one group,
+# so its module fixtures (recorded datasets, trained policies) are built on one worker only.
+# The files below bind fixed ports — franky-sim's 1337/1338 on the loopback addresses of
+# tests/robots/franka/arm_checks.py, Rerun's default 9876 — and share one group, so no two
+# of them run at once.
+FIXED_PORT_FILES = (
+    "tests/robots/franka/",
+    "tests/test_nothing_leaks.py",
+    "tests/evaluation/test_fault_eval.py",
+    "tests/viz/test_daiss_viz.py",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        path = item.nodeid.split("::", 1)[0]
+        group = "fixed_ports" if path.startswith(FIXED_PORT_FILES) else path
+        item.add_marker(pytest.mark.xdist_group(group))

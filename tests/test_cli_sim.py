@@ -126,6 +126,9 @@ def test_ctrl_c_during_a_recording_keeps_the_saved_episodes(recorded, tmp_path):
             stdout=subprocess.DEVNULL,
             stderr=stderr,
             env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            # A pytest-xdist worker ignores SIGINT, and a child inherits that: Python then
+            # installs no KeyboardInterrupt handler and the recording runs to its end.
+            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
         )
         # lerobot-record announces each episode once the previous one is saved.
         while "Recording episode 1" not in log.read_text():
