@@ -22,19 +22,21 @@ settings.load_profile("daiss")
 
 # Parallel runs (`make test`: pytest-xdist, --dist loadgroup). Each test file is one group,
 # so its module fixtures (recorded datasets, trained policies) are built on one worker only.
-# The files below bind fixed ports — franky-sim's 1337/1338 on the loopback addresses of
-# tests/robots/franka/arm_checks.py, Rerun's default 9876 — and share one group, so no two
-# of them run at once.
-FIXED_PORT_FILES = (
+# The files below start servers — franky-sim on 1337/1338 at the loopback addresses of
+# tests/robots/franka/arm_checks.py, Rerun viewers on its default 9876 or on ports picked
+# free (another worker could take such a port between the pick and the viewer's bind) —
+# and share one group, so no two of them run at once.
+SERVER_FILES = (
     "tests/robots/franka/",
     "tests/test_nothing_leaks.py",
     "tests/evaluation/test_fault_eval.py",
     "tests/viz/test_daiss_viz.py",
+    "tests/viz/test_live_view.py",
 )
 
 
 def pytest_collection_modifyitems(config, items):
     for item in items:
         path = item.nodeid.split("::", 1)[0]
-        group = "fixed_ports" if path.startswith(FIXED_PORT_FILES) else path
+        group = "servers" if path.startswith(SERVER_FILES) else path
         item.add_marker(pytest.mark.xdist_group(group))
