@@ -38,7 +38,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 # One pytest worker per core, one thread each; a test file stays on one worker (its
-# module fixtures are built once) and the files that start servers share one
+# module fixtures are built once) and the files that bind fixed ports share one
 # (tests/conftest.py). TEST_WORKERS=0 runs in this process.
 TEST_WORKERS ?= auto
 test: $(STAMP) system-deps

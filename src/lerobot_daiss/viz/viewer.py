@@ -48,12 +48,8 @@ def start_viewer(
     binary = Path(rerun_cli.__file__).with_name("rerun")
     command = [str(binary), f"--bind={bind}", f"--port={port}", *options]
     env = {**os.environ, "WGPU_BACKEND": os.environ.get("WGPU_BACKEND", "vulkan")}
-    process = subprocess.Popen(  # no stdin: the caller's may be a pipe in use (pytest-xdist)
-        command,
-        env=env,
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+    process = subprocess.Popen(
+        command, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
     )
     return process, f"rerun+http://{local_address(bind)}:{port}/proxy"
 
