@@ -17,6 +17,9 @@ export PYTHONHASHSEED := 0
 # LeRobot decodes dataset videos with torchcodec, which loads FFmpeg's shared libraries (4-7);
 # without them it falls back to PyAV and prints a warning at every start. As root with apt,
 # set-up installs Debian's ffmpeg (once); elsewhere it says what to install.
+# Rerun's native viewer (daiss-viz, viz.screenshot, tests/test_nothing_leaks.py) renders on
+# Vulkan; without a driver it starts, listens for a moment and dies, so its test passed or
+# skipped by chance. As root with apt, set-up installs Mesa's software Vulkan (once).
 system-deps:
 	@if ldconfig -p 2>/dev/null | grep -q 'libavcodec\.so\.'; then :; \
 	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
@@ -26,6 +29,17 @@ system-deps:
 	else \
 		echo "set-up: no FFmpeg libraries; LeRobot will decode video with PyAV (slower) and warn" \
 			"once at start. Install FFmpeg 4-7 (apt install ffmpeg, brew install ffmpeg) for torchcodec."; \
+	fi
+	@if ls /usr/share/vulkan/icd.d/*.json >/dev/null 2>&1 || ls /etc/vulkan/icd.d/*.json >/dev/null 2>&1; then :; \
+	elif [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null; then \
+		echo "set-up: installing Debian's mesa-vulkan-drivers (software Vulkan for Rerun's viewer)"; \
+		DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+			mesa-vulkan-drivers >/dev/null || { apt-get update -qq && \
+			DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends \
+			mesa-vulkan-drivers >/dev/null; }; \
+	else \
+		echo "set-up: no Vulkan driver; Rerun's native viewer and its test need one" \
+			"(apt install mesa-vulkan-drivers: software Vulkan is enough)."; \
 	fi
 
 venv: $(STAMP)
