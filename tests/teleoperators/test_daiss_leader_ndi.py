@@ -40,16 +40,19 @@ def roms(tmp_path):
 def test_ndi_leader_docks_follows_holds_a_missing_tool_and_survives_silence(
     start_fake, roms, tmp_path
 ):
+    # The follower first: its simulation takes a while to start (seconds on a loaded
+    # machine), and the fake device's script runs from its start, so a follower started
+    # after it ate into the probe's still frames and the leader docked mid-motion.
+    follower = DaissFollower(
+        DaissFollowerConfig(calibration_dir=tmp_path, sim=SimFollowerConfig(seed=2))
+    )
+    follower.connect(calibrate=False)
     fake = start_fake(
         FakeNDIScript(
             tools=[FakeToolScript(PROBE_POSES, missing=[MISSING]), FakeToolScript(NEEDLE_POSES)],
             silent_after_frames=SILENT_AFTER,
         )
     )
-    follower = DaissFollower(
-        DaissFollowerConfig(calibration_dir=tmp_path, sim=SimFollowerConfig(seed=2))
-    )
-    follower.connect(calibrate=False)
     leader = DaissLeader(ndi_config(str(fake.port), roms))
     leader.connect()
     start_x = follower.get_observation()["probe.x"]
