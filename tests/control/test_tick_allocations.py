@@ -54,8 +54,14 @@ def allocations(call, calls: int = CALLS) -> tuple[int, int]:
                 most = max(most, peak - current)
         finally:
             tracemalloc.stop()
-        baseline = _net_blocks(lambda: None, calls)
-        return most, _net_blocks(call, calls) - baseline
+        # Live blocks are counted process-wide: another thread (pytest-xdist's channel) may
+        # free or allocate a few meanwhile. A call that keeps a block leaves ≥ `calls` every
+        # time, so up to three tries, the first that reads 0 standing.
+        for _ in range(3):
+            blocks = _net_blocks(call, calls) - _net_blocks(lambda: None, calls)
+            if blocks == 0:
+                break
+        return most, blocks
     finally:
         gc.enable()
 
