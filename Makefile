@@ -51,10 +51,12 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-# One pytest worker per core, one thread each; a test file stays on one worker (its
-# module fixtures are built once) and the files that bind fixed ports share one
-# (tests/conftest.py). TEST_WORKERS=0 runs in this process.
-TEST_WORKERS ?= auto
+# TEST_WORKERS=auto: one pytest worker per core, one thread each (13 min instead of 28 on
+# 2 cores); a test file stays on one worker (its module fixtures are built once) and the
+# files that start servers share one (tests/conftest.py). Not the default yet: under
+# workers tests/control/test_tick_allocations.py also counts what pytest-xdist's own
+# channel thread allocates, and fails now and then. 0 runs in this process.
+TEST_WORKERS ?= 0
 test: $(STAMP) system-deps
 	OMP_NUM_THREADS=1 $(VENV)/bin/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --durations=25
 
