@@ -452,17 +452,18 @@ class CollisionGate:
         cylinder_margins, tool_margins = self._arm_margins
         np.copyto(cylinder_rows, cylinder_margins)
         np.copyto(tool_rows, tool_margins)
-        folds, i = self._arm_folds, 0
-        while i < len(folds):
-            lo, hi = folds[i]
-            np.minimum(lo, hi, out=lo)
-            i += 1
-        folds, i = self._folds, 0
-        while i < len(folds):  # (not a for loop: its iterator would be allocated)
-            lo, hi = folds[i]
-            np.minimum(lo, hi, out=lo)
-            i += 1
+        _fold(self._arm_folds)
+        _fold(self._folds)
         return self._block
+
+
+def _fold(folds: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    """Apply `_halving_folds`' folds in order (allocates nothing)."""
+    i = 0
+    while i < len(folds):  # (not a for loop: its iterator would be allocated)
+        lo, hi = folds[i]
+        np.minimum(lo, hi, out=lo)
+        i += 1
 
 
 def _halving_folds(rows: np.ndarray) -> list[tuple[np.ndarray, np.ndarray]]:
