@@ -33,11 +33,8 @@ def in_entry_frame(state: np.ndarray, needle_point: np.ndarray, fr3_T_panda) -> 
     return 1e3 * to_matrix(state[PROBE_QUAT]).T @ (point - state[ENTRY])
 
 
-def run(policy, pre, post, env, seed: int, show_frames: bool) -> dict:
-    import torch
-
+def run(policy, env, seed: int, show_frames: bool) -> dict:
     from lerobot_daiss.clinician.scripted_clinician import ScriptedClinician
-    from lerobot_daiss.recording.dagger import _policy_observation
 
     obs, _ = env.reset(seed=seed)
     sim = env.unwrapped
@@ -45,14 +42,11 @@ def run(policy, pre, post, env, seed: int, show_frames: bool) -> dict:
     clinician = ScriptedClinician(seed, fr3_T_panda)
     clinician.reset(sim.last_observation)
     policy.reset()
-    pre.reset()
-    keys = set(policy.config.input_features)
     rows: dict[int, list] = {}
     done, frame = False, 0
     while not done:
         label = clinician.act(sim.last_observation)
-        with torch.inference_mode():
-            action = post(policy.select_action(pre(_policy_observation(obs, keys))))[0].numpy()
+        action = policy.act(obs)
         state = np.asarray(obs["agent_pos"], float)
         tip, commanded, labelled = (
             in_entry_frame(state, v[NEEDLE_POS], fr3_T_panda) for v in (state, action, label)
@@ -88,22 +82,15 @@ def main() -> None:
     args = parser.parse_args()
 
     import gymnasium as gym
-    from lerobot.configs import PreTrainedConfig
-    from lerobot.policies import get_policy_class, make_pre_post_processors
-    from lerobot.processor import bind_relative_anchor
 
-    import lerobot_robot_daiss  # noqa: F401  (registers the policy, env and gym id)
     from lerobot_daiss.envs import ENV_ID
+    from lerobot_daiss.policies.closed_loop import ClosedLoopPolicy
 
-    config = PreTrainedConfig.from_pretrained(args.policy_path)
-    policy = get_policy_class(config.type).from_pretrained(args.policy_path)
-    policy.eval()
-    pre, post = make_pre_post_processors(policy.config, pretrained_path=args.policy_path)
-    bind_relative_anchor(policy, pre)
+    policy = ClosedLoopPolicy.load(args.policy_path)
     env = gym.make(ENV_ID, disable_env_checker=True)
     start, _, stop = args.seeds.partition(":")
     for seed in range(int(start), int(stop)):
-        print(json.dumps(run(policy, pre, post, env, seed, args.frames)), flush=True)
+        print(json.dumps(run(policy, env, seed, args.frames)), flush=True)
     env.close()
 
 

@@ -23,7 +23,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-import torch
 from tqdm import tqdm
 
 TASK = "Insert the needle into the lesion under ultrasound guidance"
@@ -34,16 +33,6 @@ def _seeds(text: str) -> range:
     if not stop or int(stop) <= int(start):
         raise argparse.ArgumentTypeError(f"--seeds must be START:STOP, STOP > START; got {text}")
     return range(int(start), int(stop))
-
-
-def _policy_observation(obs: dict, keys: set[str]) -> dict[str, torch.Tensor]:
-    """The env's observation as LeRobot's eval loop hands it to the pre-processor."""
-    out = {"observation.state": torch.from_numpy(np.asarray(obs["agent_pos"])).float()}
-    for name, image in obs["pixels"].items():
-        key = f"observation.images.{name}"
-        if key in keys:
-            out[key] = torch.from_numpy(image).permute(2, 0, 1).float() / 255.0
-    return out
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -62,20 +51,13 @@ def main(argv: list[str] | None = None) -> None:
         parser.error(f"--dataset.root {args.root} exists; choose a new directory")
 
     import gymnasium as gym
-    from lerobot.configs import PreTrainedConfig
     from lerobot.datasets import LeRobotDataset, LeRobotDatasetMetadata
-    from lerobot.policies import get_policy_class, make_pre_post_processors
-    from lerobot.processor import bind_relative_anchor
 
-    import lerobot_robot_daiss  # noqa: F401  (registers the policy, env and gym id)
     from lerobot_daiss.clinician.scripted_clinician import ScriptedClinician
     from lerobot_daiss.envs import ENV_ID
+    from lerobot_daiss.policies.closed_loop import ClosedLoopPolicy
 
-    config = PreTrainedConfig.from_pretrained(args.policy_path)
-    policy = get_policy_class(config.type).from_pretrained(args.policy_path)
-    policy.eval()
-    pre, post = make_pre_post_processors(policy.config, pretrained_path=args.policy_path)
-    bind_relative_anchor(policy, pre)
+    policy = ClosedLoopPolicy.load(args.policy_path)
     like = LeRobotDatasetMetadata(args.like_repo_id, root=args.like)
     features = {k: v for k, v in like.features.items() if k not in _DEFAULT_KEYS}
     dataset = LeRobotDataset.create(
@@ -96,13 +78,10 @@ def main(argv: list[str] | None = None) -> None:
         expert = ScriptedClinician(seed, sim.sim.fr3_T_panda)
         expert.reset(sim.last_observation)
         policy.reset()
-        pre.reset()
         done = False
         while not done and not expert.done:
             label = expert.act(sim.last_observation).astype(np.float32)
-            with torch.inference_mode():
-                batch = pre(_policy_observation(obs, image_keys))
-                action = post(policy.select_action(batch))[0].numpy()
+            action = policy.act(obs)
             frame = {"action": label, "observation.state": obs["agent_pos"], "task": TASK}
             for key in image_keys:
                 frame[key] = obs["pixels"][key.removeprefix("observation.images.")]
