@@ -12,7 +12,7 @@ export MUJOCO_GL ?= egl
 export LP_NUM_THREADS ?= 0
 export PYTHONHASHSEED := 0
 
-.PHONY: venv system-deps test test-fast demo pipeline figures lint format bench clean
+.PHONY: venv system-deps test test-fast demo pipeline figures table1 lint format bench clean
 
 # LeRobot decodes dataset videos with torchcodec, which loads FFmpeg's shared libraries (4-7);
 # without them it falls back to PyAV and prints a warning at every start. As root with apt,
@@ -78,6 +78,20 @@ pipeline: $(STAMP) system-deps
 # The paper's tracking figures (Figs. 6-7) from the simulated move-and-hold protocol.
 figures: $(STAMP) system-deps
 	$(VENV)/bin/python examples/paper_figures.py --out docs/figures
+
+# The paper's Table I (Phase II time against the scanning weight) and Figs. 3-4, on a local
+# demonstration dataset (daiss-sim-demos; docs/results.md). Resumable: run it again after a kill.
+# Five trainings of TABLE1_STEPS, two at once, then 20 held-out episodes each: about 80 min on
+# a 2-core CPU. With more cores raise TABLE1_JOBS.
+TABLE1_ROOT ?= data/s9_demos_us
+TABLE1_REPO_ID ?= daiss/s9_demos_us
+TABLE1_STEPS ?= 5000
+TABLE1_JOBS ?= 2
+table1: $(STAMP) system-deps
+	$(VENV)/bin/python examples/table1.py --dataset.repo_id=$(TABLE1_REPO_ID) \
+		--dataset.root=$(TABLE1_ROOT) --steps=$(TABLE1_STEPS) --jobs=$(TABLE1_JOBS) \
+		--out outputs/table1
+	$(VENV)/bin/python examples/table1_figures.py --table1-out outputs/table1 --out docs/figures
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests benchmarks examples

@@ -38,10 +38,16 @@ BOX = ([0.2, -0.4, 0.05], [0.8, 0.4, 0.6])
 
 def allocations(call, calls: int = CALLS) -> tuple[int, int]:
     """``(bytes, blocks)``: the most bytes one call allocated (transiently or not), and the
-    net change of live memory blocks over ``calls`` calls, after a warm-up."""
+    net change of live memory blocks over ``calls`` calls, after a warm-up.
+
+    Both counts are process-wide, so while measuring this thread keeps the GIL (a switch
+    interval of minutes: the calls never block): another thread, such as pytest-xdist's
+    channel, cannot allocate or free in between."""
     for _ in range(200):
         call()
     gc.disable()
+    switch_interval = sys.getswitchinterval()
+    sys.setswitchinterval(600.0)
     try:
         tracemalloc.start()
         try:
@@ -54,15 +60,9 @@ def allocations(call, calls: int = CALLS) -> tuple[int, int]:
                 most = max(most, peak - current)
         finally:
             tracemalloc.stop()
-        # Live blocks are counted process-wide: another thread (pytest-xdist's channel) may
-        # free or allocate a few meanwhile. A call that keeps a block leaves ≥ `calls` every
-        # time, so up to three tries, the first that reads 0 standing.
-        for _ in range(3):
-            blocks = _net_blocks(call, calls) - _net_blocks(lambda: None, calls)
-            if blocks == 0:
-                break
-        return most, blocks
+        return most, _net_blocks(call, calls) - _net_blocks(lambda: None, calls)
     finally:
+        sys.setswitchinterval(switch_interval)
         gc.enable()
 
 
