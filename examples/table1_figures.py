@@ -7,7 +7,8 @@ scanning-phase weights of Table I, from closed-loop rollouts of each weight's tr
 For each ``<table1-out>/w<w>/`` trained by ``examples/table1.py``, its last checkpoint drives
 the simulated procedure on the held-out ``--seeds`` (`ClosedLoopPolicy`, one env in this
 process), and every frame's phase, probe tip, needle tip and plan are kept in
-``<table1-out>/w<w>/trajectories.json`` (written once per weight: a rerun only redraws).
+``<table1-out>/w<w>/trajectories.json`` (written once per weight: a rerun only redraws;
+delete the file after retraining that weight).
 Then:
 
 * ``fig3_insertion.png``: the needle tip's progress along the planned insertion direction
@@ -193,10 +194,13 @@ def main() -> None:
     cli.add_argument("--table1-out", type=Path, default=Path("outputs/table1"))
     cli.add_argument("--seeds", default="2000:2004", help="START:STOP, held-out seeds")
     cli.add_argument("--out", type=Path, default=Path("docs/figures"))
+    cli.add_argument("--weights", type=float, nargs="+", help="only these (default: every w*/)")
     args = cli.parse_args()
     start, _, stop = args.seeds.partition(":")
     seeds = range(int(start), int(stop))
     trials = sorted(args.table1_out.glob("w*/train"))
+    if args.weights:
+        trials = [t for t in trials if float(t.parent.name[1:]) in args.weights]
     if not trials:
         raise SystemExit(
             f"table1_figures: no w*/train under {args.table1_out}; run examples/table1.py"
