@@ -8,14 +8,14 @@ For each ``<table1-out>/w<w>/`` trained by ``examples/table1.py``, its last chec
 the simulated procedure on the held-out ``--seeds`` (`ClosedLoopPolicy`, one env in this
 process), and every frame's phase, probe tip, needle tip and plan are kept in
 ``<table1-out>/w<w>/trajectories.json`` (written once per weight: a rerun only redraws;
-delete the file after retraining that weight).
-Then:
+delete the file after retraining that weight). Then:
 
 * ``fig3_insertion.png``: the needle tip's progress along the planned insertion direction
-  from the planned entry (mm; negative before the entry, the target at the end of the
-  dashed line) against the time since NEEDLE_ALIGNMENT began (s), one colour per weight
-  (red 0.1 … blue 10); a dot marks the switch to NEEDLE_INSERTION, the paper's phase-switch
-  marker. A line without a dot never had its alignment accepted.
+  from the planned entry (mm; negative before the entry; the target lies at the planned
+  depth, ``target_progress_mm`` in the CSV) against the time since NEEDLE_ALIGNMENT began
+  (s), one colour per weight (red 0.1 … blue 10); a dot marks the switch to
+  NEEDLE_INSERTION, the paper's phase-switch marker. A line without a dot never had its
+  alignment accepted.
 * ``fig4_scanning.png``: the probe tip along the elevation axis (mm, from where it first
   touched the gel) against the time since that contact (s), over ANATOMICAL_SCANNING and
   2 s past it; a dot marks the tracker accepting the target plane.
@@ -117,26 +117,41 @@ def first_frame(phase: np.ndarray, at_least: Phase) -> int | None:
 
 def draw(runs: dict[float, list[dict]], out: Path) -> None:
     matplotlib.use("Agg")
-    colours = plt.get_cmap("coolwarm_r")(np.linspace(0.0, 1.0, len(runs)))
+    colours = plt.get_cmap("turbo")(np.linspace(0.92, 0.08, len(runs)))  # red … blue
     fig3, ax3 = plt.subplots(figsize=(7, 4))
     fig4, ax4 = plt.subplots(figsize=(7, 4))
     for colour, (weight, episodes) in zip(colours, sorted(runs.items()), strict=True):
-        for k, episode in enumerate(episodes):
+        labelled3 = labelled4 = False
+        for episode in episodes:
             p = profiles(episode)
-            label = f"w = {weight:g}" if k == 0 else None
+            label = f"w = {weight:g}"
             align = first_frame(p["phase"], Phase.NEEDLE_ALIGNMENT)
             insert = first_frame(p["phase"], Phase.NEEDLE_INSERTION)
             scan = first_frame(p["phase"], Phase.ANATOMICAL_SCANNING)
             if align is not None:
                 t = p["time_s"][align:] - p["time_s"][align]
-                ax3.plot(t, p["needle_progress_mm"][align:], color=colour, lw=1, label=label)
+                ax3.plot(
+                    t,
+                    p["needle_progress_mm"][align:],
+                    color=colour,
+                    lw=1,
+                    label=None if labelled3 else label,
+                )
+                labelled3 = True
                 if insert is not None:
                     ax3.plot(t[insert - align], p["needle_progress_mm"][insert], "o", color=colour)
             if scan is not None:
                 end = len(p["time_s"]) if align is None else align
                 end = min(len(p["time_s"]), end + int(SCAN_TAIL_S * episode["fps"]))
                 t = p["time_s"][scan:end] - p["time_s"][scan]
-                ax4.plot(t, p["probe_elevation_mm"][scan:end], color=colour, lw=1, label=label)
+                ax4.plot(
+                    t,
+                    p["probe_elevation_mm"][scan:end],
+                    color=colour,
+                    lw=1,
+                    label=None if labelled4 else label,
+                )
+                labelled4 = True
                 if align is not None:
                     ax4.plot(t[align - scan], p["probe_elevation_mm"][align], "o", color=colour)
     ax3.axhline(0.0, color="grey", lw=0.5)
