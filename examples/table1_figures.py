@@ -115,45 +115,37 @@ def first_frame(phase: np.ndarray, at_least: Phase) -> int | None:
     return int(hit[0]) if hit.size else None
 
 
+def _line(ax, t, y, colour, weight: float, labelled: set, marker: int | None) -> None:
+    """One episode's line, labelled with its weight the first time on ``ax``, and a dot at
+    frame ``marker`` (the phase switch) if it had one."""
+    ax.plot(t, y, color=colour, lw=1, label=None if ax in labelled else f"w = {weight:g}")
+    labelled.add(ax)
+    if marker is not None:
+        ax.plot(t[marker], y[marker], "o", color=colour)
+
+
 def draw(runs: dict[float, list[dict]], out: Path) -> None:
     matplotlib.use("Agg")
     colours = plt.get_cmap("turbo")(np.linspace(0.92, 0.08, len(runs)))  # red … blue
     fig3, ax3 = plt.subplots(figsize=(7, 4))
     fig4, ax4 = plt.subplots(figsize=(7, 4))
     for colour, (weight, episodes) in zip(colours, sorted(runs.items()), strict=True):
-        labelled3 = labelled4 = False
+        labelled: set = set()
         for episode in episodes:
             p = profiles(episode)
-            label = f"w = {weight:g}"
             align = first_frame(p["phase"], Phase.NEEDLE_ALIGNMENT)
             insert = first_frame(p["phase"], Phase.NEEDLE_INSERTION)
             scan = first_frame(p["phase"], Phase.ANATOMICAL_SCANNING)
             if align is not None:
                 t = p["time_s"][align:] - p["time_s"][align]
-                ax3.plot(
-                    t,
-                    p["needle_progress_mm"][align:],
-                    color=colour,
-                    lw=1,
-                    label=None if labelled3 else label,
-                )
-                labelled3 = True
-                if insert is not None:
-                    ax3.plot(t[insert - align], p["needle_progress_mm"][insert], "o", color=colour)
+                marker = None if insert is None else insert - align
+                _line(ax3, t, p["needle_progress_mm"][align:], colour, weight, labelled, marker)
             if scan is not None:
                 end = len(p["time_s"]) if align is None else align
                 end = min(len(p["time_s"]), end + int(SCAN_TAIL_S * episode["fps"]))
                 t = p["time_s"][scan:end] - p["time_s"][scan]
-                ax4.plot(
-                    t,
-                    p["probe_elevation_mm"][scan:end],
-                    color=colour,
-                    lw=1,
-                    label=None if labelled4 else label,
-                )
-                labelled4 = True
-                if align is not None:
-                    ax4.plot(t[align - scan], p["probe_elevation_mm"][align], "o", color=colour)
+                marker = None if align is None else align - scan
+                _line(ax4, t, p["probe_elevation_mm"][scan:end], colour, weight, labelled, marker)
     ax3.axhline(0.0, color="grey", lw=0.5)
     ax3.set(
         xlabel="time since NEEDLE_ALIGNMENT began (s)",
