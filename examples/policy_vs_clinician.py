@@ -19,12 +19,14 @@ import json
 
 import numpy as np
 
+from lerobot_daiss import features
 from lerobot_daiss.geometry.quaternion import to_matrix
 from lerobot_daiss.phases import Phase
 
-PROBE_QUAT, NEEDLE_POS, PHASE, ENTRY = slice(3, 7), slice(7, 10), 28, slice(29, 32)
-"""Where `features.state_names` puts the probe orientation, the needle tip, the phase and
-the planned entry in ``observation.state`` (and the needle target in the action)."""
+PROBE_QUAT = features.state_indices(features.pose_names("probe")[3:])
+NEEDLE_POS = features.state_indices(features.pose_names("needle")[:3])  # also in the action
+(PHASE,) = features.state_indices([features.PHASE_NAME])
+ENTRY = features.state_indices(features.PLAN_NAMES[:3])
 
 
 def in_entry_frame(state: np.ndarray, needle_point: np.ndarray, fr3_T_panda) -> np.ndarray:

@@ -35,17 +35,15 @@ import matplotlib
 import matplotlib.pyplot as plt
 import numpy as np
 
+from lerobot_daiss import features
 from lerobot_daiss.clinician.scripted_clinician import ELEVATION
 from lerobot_daiss.phases import Phase
 
-PROBE_POS, NEEDLE_POS, PHASE, ENTRY, TARGET = (
-    slice(0, 3),
-    slice(7, 10),
-    28,
-    slice(29, 32),
-    slice(32, 35),
-)
-"""Where `features.state_names` puts them in ``observation.state``."""
+PROBE_POS = features.state_indices(features.pose_names("probe")[:3])
+NEEDLE_POS = features.state_indices(features.pose_names("needle")[:3])
+(PHASE,) = features.state_indices([features.PHASE_NAME])
+ENTRY = features.state_indices(features.PLAN_NAMES[:3])
+TARGET = features.state_indices(features.PLAN_NAMES[3:])
 SCAN_TAIL_S = 2.0
 
 
@@ -92,9 +90,10 @@ def trajectories(trial: Path, seeds: range) -> list[dict]:
     return episodes
 
 
-def profiles(episode: dict) -> dict[str, np.ndarray]:
-    """Time (s), phase, probe elevation from first contact (mm), needle and target progress
-    along the planned direction from the entry (mm), on the final plan of the episode."""
+def profiles(episode: dict) -> dict:
+    """The seed, fps, and per frame: time (s), phase, probe elevation from first contact
+    (mm), needle and target progress along the planned direction from the entry (mm), on
+    the final plan of the episode."""
     f = np.asarray(episode["frames"])
     phase, probe, needle = f[:, 0], f[:, 1:4], f[:, 4:7]
     entry, target = f[-1, 7:10], f[-1, 10:13]
@@ -102,6 +101,8 @@ def profiles(episode: dict) -> dict[str, np.ndarray]:
     contact = np.flatnonzero(phase >= Phase.ANATOMICAL_SCANNING)
     first = contact[0] if contact.size else 0
     return {
+        "seed": episode["seed"],
+        "fps": episode["fps"],
         "time_s": np.arange(len(f)) / episode["fps"],
         "phase": phase,
         "probe_elevation_mm": 1e3 * (probe - probe[first]) @ ELEVATION,
@@ -125,14 +126,14 @@ def _line(ax, t, y, colour, weight: float, labelled: set, marker: int | None) ->
 
 
 def draw(runs: dict[float, list[dict]], out: Path) -> None:
+    """Figs. 3 and 4 from each weight's episode `profiles`."""
     matplotlib.use("Agg")
     colours = plt.get_cmap("turbo")(np.linspace(0.92, 0.08, len(runs)))  # red … blue
     fig3, ax3 = plt.subplots(figsize=(7, 4))
     fig4, ax4 = plt.subplots(figsize=(7, 4))
     for colour, (weight, episodes) in zip(colours, sorted(runs.items()), strict=True):
         labelled: set = set()
-        for episode in episodes:
-            p = profiles(episode)
+        for p in episodes:
             align = first_frame(p["phase"], Phase.NEEDLE_ALIGNMENT)
             insert = first_frame(p["phase"], Phase.NEEDLE_INSERTION)
             scan = first_frame(p["phase"], Phase.ANATOMICAL_SCANNING)
@@ -142,7 +143,7 @@ def draw(runs: dict[float, list[dict]], out: Path) -> None:
                 _line(ax3, t, p["needle_progress_mm"][align:], colour, weight, labelled, marker)
             if scan is not None:
                 end = len(p["time_s"]) if align is None else align
-                end = min(len(p["time_s"]), end + int(SCAN_TAIL_S * episode["fps"]))
+                end = min(len(p["time_s"]), end + int(SCAN_TAIL_S * p["fps"]))
                 t = p["time_s"][scan:end] - p["time_s"][scan]
                 marker = None if align is None else align - scan
                 _line(ax4, t, p["probe_elevation_mm"][scan:end], colour, weight, labelled, marker)
@@ -166,6 +167,7 @@ def draw(runs: dict[float, list[dict]], out: Path) -> None:
 
 
 def write_csv(runs: dict[float, list[dict]], path: Path) -> None:
+    """The plotted frames of each weight's episode `profiles`, one row each."""
     with path.open("w", newline="") as f:
         writer = csv.writer(f)
         writer.writerow(
@@ -180,13 +182,12 @@ def write_csv(runs: dict[float, list[dict]], path: Path) -> None:
             ]
         )
         for weight, episodes in sorted(runs.items()):
-            for episode in episodes:
-                p = profiles(episode)
+            for p in episodes:
                 for i in range(len(p["time_s"])):
                     writer.writerow(
                         [
                             weight,
-                            episode["seed"],
+                            p["seed"],
                             round(p["time_s"][i], 4),
                             int(p["phase"][i]),
                             round(p["probe_elevation_mm"][i], 3),
@@ -215,7 +216,7 @@ def main() -> None:
     from tqdm import tqdm
 
     runs = {
-        float(t.parent.name[1:]): trajectories(t.parent, seeds)
+        float(t.parent.name[1:]): [profiles(e) for e in trajectories(t.parent, seeds)]
         for t in tqdm(trials, desc="rollouts", unit="weight")
     }
     args.out.mkdir(parents=True, exist_ok=True)

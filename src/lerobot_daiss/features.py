@@ -64,6 +64,13 @@ def state_names() -> list[str]:
     ]
 
 
+def state_indices(names) -> list[int]:
+    """Where ``names`` sit in ``observation.state``; a tool-pose name sits at the same place
+    in the action (its 14 values open the state)."""
+    index = {name: i for i, name in enumerate(state_names())}
+    return [index[name] for name in names]
+
+
 def image_feature_key(camera: str) -> str:
     """Dataset key of a camera's images, e.g. ``observation.images.ultrasound``."""
     if camera not in IMAGE_KEYS:

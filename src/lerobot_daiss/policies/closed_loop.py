@@ -9,11 +9,12 @@ env observation turned into the absolute tool targets the env takes. Used by
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import torch
+from lerobot.envs.utils import preprocess_observation
 
 
 @dataclass
@@ -23,6 +24,13 @@ class ClosedLoopPolicy:
     policy: Any
     pre: Any
     post: Any
+    cameras: frozenset[str] = field(init=False)
+    """The env camera names the policy reads (``observation.images.<name>``)."""
+
+    def __post_init__(self) -> None:
+        prefix = "observation.images."
+        inputs = self.policy.config.input_features
+        self.cameras = frozenset(k.removeprefix(prefix) for k in inputs if k.startswith(prefix))
 
     @classmethod
     def load(cls, path: str) -> ClosedLoopPolicy:
@@ -40,28 +48,18 @@ class ClosedLoopPolicy:
         bind_relative_anchor(policy, pre)
         return cls(policy, pre, post)
 
-    @property
-    def input_keys(self) -> set[str]:
-        return set(self.policy.config.input_features)
-
     def reset(self) -> None:
         """At an episode's start: empties the action queue and the processors' state."""
         self.policy.reset()
         self.pre.reset()
 
     def act(self, obs: dict) -> np.ndarray:
-        """The absolute tool targets (14,) for one env observation."""
+        """The absolute tool targets (14,) for one env observation, converted as LeRobot's
+        eval loop does (`lerobot.envs.utils.preprocess_observation`), the cameras the
+        policy does not read left out."""
+        pixels = {name: image for name, image in obs["pixels"].items() if name in self.cameras}
         with torch.inference_mode():
-            batch = self.pre(policy_observation(obs, self.input_keys))
+            batch = self.pre(
+                preprocess_observation({"agent_pos": obs["agent_pos"], "pixels": pixels})
+            )
             return self.post(self.policy.select_action(batch))[0].numpy()
-
-
-def policy_observation(obs: dict, keys: set[str]) -> dict[str, torch.Tensor]:
-    """The env's observation as LeRobot's eval loop hands it to the pre-processor: the
-    state, and the images among ``keys`` as float CHW in [0, 1]."""
-    out = {"observation.state": torch.from_numpy(np.asarray(obs["agent_pos"])).float()}
-    for name, image in obs["pixels"].items():
-        key = f"observation.images.{name}"
-        if key in keys:
-            out[key] = torch.from_numpy(image).permute(2, 0, 1).float() / 255.0
-    return out
