@@ -53,9 +53,9 @@ $(STAMP): pyproject.toml
 
 # TEST_WORKERS=auto: one pytest worker per core, one thread each (13 min instead of 28 on
 # 2 cores); a test file stays on one worker (its module fixtures are built once) and the
-# files that start servers share one (tests/conftest.py). Not the default yet: the
-# allocation test's miscount under workers is fixed (it keeps the GIL while counting), but
-# no full clean-clone run has passed with workers since. 0 runs in this process.
+# files that start servers share one (tests/conftest.py). Not the default yet: a clean-clone
+# run with workers still failed test_nothing_leaks' daiss-viz web test and test_cli_sim's
+# replay test (both pass serially). 0 runs in this process.
 TEST_WORKERS ?= 0
 test: $(STAMP) system-deps
 	OMP_NUM_THREADS=1 $(VENV)/bin/python -m pytest -q -n $(TEST_WORKERS) --dist loadgroup --durations=25

@@ -60,7 +60,14 @@ def allocations(call, calls: int = CALLS) -> tuple[int, int]:
                 most = max(most, peak - current)
         finally:
             tracemalloc.stop()
-        return most, _net_blocks(call, calls) - _net_blocks(lambda: None, calls)
+        # The GIL does not cover frees of blocks another thread handed over (a clean-clone
+        # run under workers read -5); a call that keeps a block leaves >= `calls` every
+        # time, so up to three tries, the first that reads 0 standing.
+        for _ in range(3):
+            blocks = _net_blocks(call, calls) - _net_blocks(lambda: None, calls)
+            if blocks == 0:
+                break
+        return most, blocks
     finally:
         sys.setswitchinterval(switch_interval)
         gc.enable()
